@@ -43,6 +43,7 @@ from cmacf_viz.app.state import (
 from cmacf_viz.core.camera import Intrinsics
 from cmacf_viz.core.metric import ImageVerdict, evaluate_image
 from cmacf_viz.core.prediction import Prediction
+from cmacf_viz.data.base import DatasetBase
 from cmacf_viz.data.sample import Dataset, Sample
 
 FOV = 1.0  # radians, the top-down camera's vertical field of view
@@ -93,7 +94,7 @@ class ViewerApp:
     def __init__(self, server, dataset: Dataset, predictors: Sequence[Any], *, recorder=None,
                  editor_factory: Callable[[ClientSession], Any] | None = None,
                  watch_dir: str | Path | None = None,
-                 reopen: Callable[[], Dataset] | None = None, top_k: int = 5,
+                 reopen: Callable[[], DatasetBase] | None = None, top_k: int = 5,
                  notice: str = "", watch_interval: float = 0.1) -> None:
         self.server = server
         self.models = model_entries(predictors)
@@ -255,18 +256,25 @@ class ViewerApp:
 
 
 class WatchFollower(threading.Thread):
-    """Polls a frames folder; when its listing changes, re-reads it and tells the app."""
+    """Polls a frames folder; when its listing changes, re-reads it and tells the app.
 
-    def __init__(self, app: ViewerApp, folder: Path, reopen: Callable[[], Dataset], interval: float) -> None:
+    A camera pipeline writes frames one after another, so every frame but the newest (in the
+    folder's natural order) is complete as soon as a later one appears: those are shown at
+    once, whatever the frame rate. The newest is taken once its files (names, sizes, mtimes)
+    are unchanged over one polling interval, so a frame still being written (depth before RGB)
+    is never read half-done."""
+
+    def __init__(self, app: ViewerApp, folder: Path, reopen: Callable[[], DatasetBase], interval: float) -> None:
         super().__init__(name="cmacf-watch", daemon=True)
         self.app, self.folder, self.reopen, self.interval = app, folder, reopen, interval
         self._stop_event = threading.Event()
         self._signature: tuple[int, int] | None = None
-        self._pending_signature: tuple[int, int] | None = None
+        self._newest_state: tuple | None = None
+        self._waiting_on_newest = False
         self.last_error: str | None = None
 
     def signature(self) -> tuple[int, int]:
-        """(entries, newest mtime in ns) over the folder and its first level of sub-folders."""
+        """(entries, newest mtime in ns) over the folder: a cheap "anything changed?" check."""
         n, newest = 0, 0
         try:
             with os.scandir(self.folder) as it:
@@ -278,17 +286,22 @@ class WatchFollower(threading.Thread):
             return (0, 0)
         return (n, newest)
 
-    def poll(self) -> bool:
-        """One check; returns True when the dataset was re-read with more frames.
+    @staticmethod
+    def files_state(dataset: DatasetBase, index: int) -> tuple:
+        """What changes while a frame is being written: its files' names, sizes and mtimes."""
+        state = []
+        for role, path in sorted(dataset.files(index).items()):
+            try:
+                st = path.stat()
+            except OSError:
+                return ("vanished", role)
+            state.append((role, path.name, st.st_size, st.st_mtime_ns))
+        return tuple(state)
 
-        A change is read only once the listing has stayed the same for one polling interval,
-        so a frame whose files are still being written (depth before RGB) is not picked up
-        half-done."""
+    def poll(self) -> bool:
+        """One check; returns True when the app was given more frames."""
         sig = self.signature()
-        if sig != self._pending_signature:
-            self._pending_signature = sig
-            return False
-        if sig == self._signature:
+        if sig == self._signature and not self._waiting_on_newest:
             return False
         try:
             ds = self.reopen()
@@ -296,7 +309,15 @@ class WatchFollower(threading.Thread):
             self.last_error = str(exc)
             return False
         self._signature = sig
-        if len(ds) == len(self.app.store) and list(ds.ids) == self.app.store.ids:
+        complete = len(ds)
+        if complete:
+            state = self.files_state(ds, complete - 1)
+            if state != self._newest_state:  # changed since the last look: may be mid-write
+                self._newest_state = state
+                complete -= 1
+        self._waiting_on_newest = complete < len(ds)
+        ds = ds.head(complete)
+        if complete <= len(self.app.store) and list(ds.ids) == self.app.store.ids[:complete]:
             return False
         self.app.dataset_grew(ds)
         return True

@@ -3,10 +3,12 @@
 
 from __future__ import annotations
 
+import copy
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Self
 
 import numpy as np
 import numpy.typing as npt
@@ -49,6 +51,17 @@ class DatasetBase(ABC):
     def __iter__(self) -> Iterator[Sample]:
         for i in range(len(self)):
             yield self.load(i)
+
+    def head(self, n: int) -> Self:
+        """The first ``n`` samples: the same reader over fewer records (``--watch`` holds
+        back a frame that is still being written)."""
+        out = copy.copy(self)
+        out.records = self.records[:n]
+        return out
+
+    def files(self, index: int) -> dict[str, Path]:
+        """The files sample ``index`` is read from, by role (rgb, depth, …)."""
+        return dict(self.records[index].files)
 
     def index_of(self, sample_id: str) -> int:
         for k, r in enumerate(self.records):

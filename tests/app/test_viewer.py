@@ -218,8 +218,11 @@ def test_watch_folder_shows_new_frames_live(server, small_predictors, tmp_path) 
         for i in (1, 2):
             f = src.load(i)
             write_frame(tmp_path, f"f{i:03d}", rgb=f.rgb, depth=np.nan_to_num(f.depth), depth_format="tiff")
-        assert app.watch.poll() is False  # the listing just changed: wait one tick for it to settle
-        assert app.watch.poll() is True
+        # f001 is complete (a later frame exists); the newest, f002, may still be mid-write,
+        # so it waits until its files are unchanged for one polling interval.
+        assert app.watch.poll() is True and len(app.store) == 2
+        assert app.watch.poll() is True and len(app.store) == 3
+        assert app.watch.poll() is False  # nothing new
         # The tab moves to the newest frame once its model has run on it (frames in between,
         # which fell behind, are skipped).
         settle(app)
@@ -283,5 +286,29 @@ def test_real_jacquard_views(jacquard_samples, server, small_predictors) -> None
         pts = tab.last("PointCloudMessage", "/cloud/points").props.points
         assert 10_000 < len(pts) <= 20_000
         assert "overlays 1/1 ready" in s.status.content
+    finally:
+        app.stop()
+
+
+def test_watch_holds_back_a_frame_while_it_is_written(server, small_predictors, tmp_path) -> None:
+    from cmacf_viz.data.frames import write_frame
+    from cmacf_viz.data.imageio import write_depth, write_rgb
+    from cmacf_viz.data.open import open_dataset
+
+    f = SceneDataset(n=1).load(0)
+    write_frame(tmp_path, "f000", rgb=f.rgb, depth=np.nan_to_num(f.depth), depth_format="tiff")
+
+    def reopen():
+        return open_dataset(tmp_path, format="frames")
+
+    app = ViewerApp(server, reopen(), small_predictors[:1], watch_dir=tmp_path, reopen=reopen, watch_interval=3600)
+    try:
+        assert app.watch.poll() is False
+        write_depth(tmp_path / "f001_depth.tiff", np.nan_to_num(f.depth))  # depth first, RGB not yet
+        assert app.watch.poll() is False and len(app.store) == 1  # just appeared: may be mid-write
+        write_rgb(tmp_path / "f001_rgb.png", f.rgb)
+        assert app.watch.poll() is False and len(app.store) == 1  # changed again
+        assert app.watch.poll() is True and len(app.store) == 2  # unchanged for one interval
+        assert app.store.get(1).rgb is not None and app.store.get(1).depth is not None
     finally:
         app.stop()
