@@ -74,15 +74,19 @@ def latency(args: argparse.Namespace, tmp: Path) -> dict[str, list[float]]:
                 wait_text(page, ready_text(sid, len(models)), timeout=300)
                 out["cold"].append(time.perf_counter() - t0)
                 page.wait_for_timeout(args.settle * 1000)
-            # Warm: step back through samples that are cached by now.
+            # Warm: step back and forth through samples that are cached by now.
             current = stems.index(cold_ids[-1]) if cold_ids else 0
-            for _ in range(min(4, current)):
-                current -= 1
+            lo = max(0, current - 4)
+            step = -1
+            for _ in range(args.warm_steps):
+                if not lo <= current + step <= stems.index(cold_ids[-1]) if cold_ids else 0:
+                    step = -step
+                current += step
                 t0 = time.perf_counter()
-                page.keyboard.press("p")
+                page.keyboard.press("p" if step < 0 else "n")
                 wait_text(page, ready_text(stems[current], len(models)), timeout=60)
                 out["warm"].append(time.perf_counter() - t0)
-                page.wait_for_timeout(300)
+                page.wait_for_timeout(500)
             page.get_by_text("Latency", exact=True).click()  # open the folder to read the table
             page.wait_for_timeout(300)
             stages = page.inner_text("body")
@@ -247,6 +251,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1,
                     help="torch threads in the server (1 is fastest while other jobs share the 2 cores)")
     ap.add_argument("--settle", type=float, default=4.0, help="seconds to let background work finish")
+    ap.add_argument("--warm-steps", type=int, default=10)
     ap.add_argument("--watch-seconds", type=float, default=12.0)
     ap.add_argument("--rate", type=float, default=8.0, help="frames written per second in the watch test")
     ap.add_argument("--skip-watch", action="store_true")

@@ -190,6 +190,7 @@ class Editor:
         self._drag: dict[str, Any] | None = None
         self._syncing = False
         self._handles = None
+        self._lint_key: tuple | None = None
         self._lock = threading.RLock()
         self.queue: list[str] = []
         self._build_gui()
@@ -572,8 +573,12 @@ class Editor:
                 self.sel_md.content = f"_click a GT rectangle to edit it_ · {len(g)} rectangles · v{self.version}"
         finally:
             self._syncing = False
-        probs = lint_grasps(g, self.sample.shape if self.sample is not None else None)
-        self.lint_md.content = ("**lint:** " + "; ".join(f"#{p.index} {p.kind}" for p in probs[:8])) if probs else ""
+        shape = self.sample.shape if self.sample is not None else None
+        key = (shape, g.tobytes())
+        if key != self._lint_key:  # ~10 ms for a 200-rectangle scene: only when the labels changed
+            probs = lint_grasps(g, shape)
+            self._lint_key = key
+            self.lint_md.content = ("**lint:** " + "; ".join(f"#{p.index} {p.kind}" for p in probs[:8])) if probs else ""
 
     def _draw(self, preview: np.ndarray | None = None) -> None:
         plane = self.plane

@@ -44,6 +44,23 @@ def display_image(image: npt.NDArray[np.uint8], max_side: int = DISPLAY_MAX_SIDE
     return cv2.resize(image, (max(1, round(w * s)), max(1, round(h * s))), interpolation=cv2.INTER_AREA)
 
 
+def burn_rects(image: npt.NDArray[np.uint8], grasps: npt.ArrayLike, color: tuple[int, int, int],
+               full_width: int, thickness: int = 1) -> npt.NDArray[np.uint8]:
+    """A copy of ``image`` (at display size) with the valid ``grasps`` (pixels of the
+    ``full_width`` original) drawn in, for panels whose rectangles are only for reading (the
+    depth panel): a line node costs a software-GL browser about 25 µs per segment in every
+    frame (bench/bench_viewer.py), a few more pixels in an image cost nothing."""
+    out = np.ascontiguousarray(image).copy()
+    g = np.asarray(grasps, dtype=np.float64).reshape(-1, 5)
+    g = g[valid_mask(g)] if len(g) else g
+    if len(g):
+        s = out.shape[1] / full_width
+        corners = ((grasps_to_corners(g) + 0.5) * s - 0.5) * 4  # 2 fractional bits (cv2 shift=2)
+        cv2.polylines(out, list(np.round(corners).astype(np.int32)), True, color, thickness,
+                      lineType=cv2.LINE_AA, shift=2)
+    return out
+
+
 def sample_rgb(sample: Sample) -> npt.NDArray[np.uint8]:
     """The RGB to show: the sample's own, else its depth colourised (depth-only sources)."""
     if sample.rgb is not None:
@@ -81,23 +98,35 @@ def draw_rects(scene, name: str, grasps: npt.ArrayLike, plane: ImagePlane,
 
 
 def draw_score_labels(scene, prefix: str, prediction: Prediction, plane: ImagePlane, k: int,
-                      *, visible: bool = True, previous: int = 0) -> int:
-    """One "rank: score" label at the first corner of each of the top ``k`` rectangles;
-    removes labels left from a previous, longer list. Returns how many were drawn."""
+                      *, visible: bool = True, handles: dict | None = None) -> dict:
+    """One "rank: score" label at the first corner of each of the top ``k`` rectangles.
+
+    ``handles`` (name -> label handle, from the previous call for this panel) are updated in
+    place and hidden when not needed, rather than removed and added again: a re-added label
+    is a remount in the browser and four messages instead of one or two. Returns the handles
+    to pass next time."""
+    handles = {} if handles is None else handles
     g = prediction.grasps[:k]
     ok = valid_mask(g) if len(g) else np.zeros(0, dtype=bool)
     corners = grasps_to_corners(g) if len(g) else np.zeros((0, 4, 2))
-    n = 0
+    used = set()
     for i in range(len(g)):
         if not ok[i]:
             continue
+        name = f"{prefix}/{i}"
         p = plane.pixel_to_world(corners[i, 0], plane.centre[2] + Z_RECTS)
-        scene.add_label(f"{prefix}/{i}", f"{i + 1}: {prediction.scores[i]:.2f}", position=p,
-                        anchor="bottom-left", font_screen_scale=0.7, visible=visible)
-        n = i + 1
-    for i in range(n, previous):
-        scene.remove_by_name(f"{prefix}/{i}")
-    return n
+        text = f"{i + 1}: {prediction.scores[i]:.2f}"
+        h = handles.get(name)
+        if h is None:
+            handles[name] = scene.add_label(name, text, position=p, anchor="bottom-left", font_screen_scale=0.7,
+                                            visible=visible)
+        else:
+            h.text, h.position, h.visible = text, p, visible
+        used.add(name)
+    for name, h in handles.items():
+        if name not in used and h.visible:
+            h.visible = False
+    return handles
 
 
 def draw_heatmap(scene, name: str, rgba: npt.NDArray[np.uint8], plane: ImagePlane, prediction: Prediction,
@@ -147,6 +176,20 @@ def draw_cloud(scene, name: str, cloud: space3d.Cloud, placement: space3d.CloudP
                           point_shading="flat", visible=visible)
 
 
+def draw_program_anchor(scene, plane: ImagePlane, name: str = "/panels/gt/program-anchor"):
+    """A two-point cloud that stays in the scene, hidden behind an image plane.
+
+    viser's client builds a new point material whenever a cloud's colours change and disposes
+    the old one; three.js then frees the shader program once nothing uses it, so every new
+    sample's cloud recompiled it (about 230 ms of software-WebGL time per step, measured in
+    bench/bench_viewer.py). Any live point cloud with vertex colours keeps that program
+    cached; this one does so at no visible cost (behind the GT image, from the front)."""
+    pts = plane.pixel_to_world(np.array([[plane.image_width / 2, plane.image_height / 2]] * 2),
+                               plane.centre[2] + 0.01).astype(np.float32)
+    return scene.add_point_cloud(name, pts, np.zeros((2, 3), np.uint8), point_size=1e-6, point_shape="square",
+                                 precision="float16", point_shading="flat")
+
+
 def draw_grippers(scene, name: str, grasps: npt.ArrayLike, depth: npt.NDArray[np.float32], K: Intrinsics,
                   placement: space3d.CloudPlacement, color: tuple[int, int, int], *,
                   visible: bool = True, thickness: float = 2.0) -> space3d.GripperPoses:
@@ -175,6 +218,6 @@ def draw_highlight(scene, grasp: npt.ArrayLike | None, plane: ImagePlane | None,
         draw_grippers(scene, "/highlight/gripper", g, depth, K, placement, HIGHLIGHT_COLOR, thickness=5.0)
 
 
-__all__ = ["GT_COLOR", "NEG_COLOR", "display_image", "draw_cloud", "draw_grippers", "draw_heatmap",
-           "draw_highlight", "draw_panel_base", "draw_rects", "draw_score_labels", "sample_rgb",
+__all__ = ["GT_COLOR", "NEG_COLOR", "burn_rects", "display_image", "draw_cloud", "draw_grippers", "draw_heatmap",
+           "draw_highlight", "draw_panel_base", "draw_program_anchor", "draw_rects", "draw_score_labels", "sample_rgb",
            "cloud_colors"]

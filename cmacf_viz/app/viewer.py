@@ -113,6 +113,9 @@ class ViewerApp:
         self.worker = PredictionWorker(self.store, self.models, self.cache, self._on_result, top_k=top_k)
         self.watch: WatchFollower | None = None
         server.scene.set_up_direction("-y")
+        # Nothing here casts a shadow (images, lines, points); viser's default cascaded shadow
+        # maps still cost a render pass per frame, the largest part of a frame in software GL.
+        server.scene.configure_default_lights(enabled=True, cast_shadow=False)
         server.on_client_connect(self._connect)
         server.on_client_disconnect(self._disconnect)
         if watch_dir is not None:
@@ -351,7 +354,7 @@ class ClientSession:
         self.K: Intrinsics | None = None
         self.images: dict[str, Any] = {}  # panel key -> ImageHandle (kept: click callbacks live on it)
         self._panel_nodes: dict[str, set[str]] = {}
-        self._label_counts: dict[str, int] = {}
+        self._score_labels: dict[str, dict] = {}  # model -> label handles, updated in place
         self._syncing = False
         self._layout_key: tuple | None = None
         self.order: list[int] = []
@@ -543,7 +546,7 @@ class ClientSession:
     def show(self, index: int, *, direction: int = 0, keep_selection: bool = False) -> None:
         """Make ``index`` this tab's sample: load it (stepping past broken samples in the
         direction of travel), lay out the panels, draw what is cached and queue the rest."""
-        with self.lock:
+        with self.lock, self.client.atomic():  # one batch: the browser applies it in one frame
             if len(self.app.store) == 0:
                 where = f" in `{self.app.watch.folder}`" if self.app.watch is not None else ""
                 self.status.content = f"no samples yet{where}" + (" — waiting for frames" if where else "")
@@ -616,10 +619,13 @@ class ClientSession:
             handle.remove()
         self.images.clear()
         self._panel_nodes.clear()
-        self._label_counts.clear()
+        self._score_labels.clear()
         self.panels = layout.grid_layout(self.view.models, sample.shape, with_depth=sample.depth is not None,
                                          with_cloud=sample.depth is not None)
         self._layout_key = key
+        gt = self.panel("gt")
+        if gt is not None and any(p.kind == "cloud" for p in self.panels):
+            render.draw_program_anchor(self.scene, gt.plane)  # replaced in place, never removed
         try:
             cam = self.client.camera
             w, h = viewport_size(cam)
@@ -663,9 +669,10 @@ class ClientSession:
                           layout.NEG_COLOR, visible=self.view.show_negatives)
         depth_panel = self.panel("depth")
         if depth_panel is not None and sample.depth is not None:
-            self._image(depth_panel, colormaps.depth_to_rgb(sample.depth))
-            render.draw_rects(self.scene, self._node("depth", "/panels/depth/rects"), sample.grasps,
-                              depth_panel.plane, layout.GT_COLOR, visible=self.view.show_gt, thickness=1.0)
+            shown = render.display_image(colormaps.depth_to_rgb(sample.depth))
+            if self.view.show_gt:
+                shown = render.burn_rects(shown, sample.grasps, layout.GT_COLOR, sample.shape[1])
+            self._image(depth_panel, shown)
         for p in self.panels:
             if p.kind == "model":
                 self._image(p, rgb)
@@ -741,9 +748,9 @@ class ClientSession:
             self.scene.remove_by_name(heat_name)
         top = pred.top(self.view.top_k)
         render.draw_rects(self.scene, self._node(panel.key, f"{prefix}/rects"), top.grasps, panel.plane, entry.color)
-        self._label_counts[model] = render.draw_score_labels(
+        self._score_labels[model] = render.draw_score_labels(
             self.scene, f"{prefix}/scores", top, panel.plane, self.view.top_k, visible=self.view.show_scores,
-            previous=self._label_counts.get(model, self.app.max_top_k))
+            handles=self._score_labels.get(model))
         self._panel_nodes.setdefault(panel.key, set()).update(f"{prefix}/scores/{i}" for i in range(self.app.max_top_k))
         if sample.depth is not None and self.K is not None and self.placement is not None:
             render.draw_grippers(self.scene, self._node("cloud", f"/cloud/grippers/{model}"), top.grasps,
@@ -762,7 +769,7 @@ class ClientSession:
 
     def _refresh_visibility(self) -> None:
         """Apply the toggles by redrawing the affected (cheap, line-segment) nodes."""
-        with self.lock:
+        with self.lock, self.client.atomic():  # one batch: the browser applies it in one frame
             if self.sample is None:
                 return
             self._draw_sample(self.sample)
@@ -774,7 +781,7 @@ class ClientSession:
 
     def on_prediction(self, index: int, sample_id: str, model: str) -> None:
         """Worker thread: ``model`` finished on ``sample_id``; draw it if this tab shows it."""
-        with self.lock:
+        with self.lock, self.client.atomic():  # one batch: the browser applies it in one frame
             live = (self.app.watch is not None and self.view.follow_live
                     and (self.sample is None or index > self.view.index)
                     and index < len(self.app.store) and self.app.store.sample_id(index) == sample_id)
