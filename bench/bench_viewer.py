@@ -8,8 +8,12 @@ Measured with Playwright driving Debian Chromium against a real ``cmacf-viz serv
   folder faster than they can be processed; frames per second = distinct frames whose
   overlays reached the browser per second.
 
-"Overlays visible" = the status line reads ``<id> · overlays N/N ready``; the server updates
-it only after flushing the scene messages of those overlays, so it arrives after them.
+"Overlays visible" = the status line reads ``<id> · overlays N/N ready``; the server sends it
+in the same atomic batch as the overlays, after them, and viser's client applies a batch in one
+frame. Times run from the key or mouse press in the page (page clock) to that DOM change, and
+also to two animation frames later (the frame that drew the overlays has gone to the
+compositor). Both are watched with a MutationObserver, not a polling timer: polling the page
+text every few ms took CPU from the software-rendered page and cut the watch rate by a third.
 Targets (issue 6, this 2-core CPU): warm <= 300 ms, cold <= 1.5 s for five models, watch >= 3 fps.
 
     .venv/bin/python bench/bench_viewer.py [--models cmacf,grconvnet3,ggcnn,se-resunet,tf-grasp]
@@ -48,7 +52,36 @@ def jump(page, sample_id: str) -> None:
     box.press("Tab")
 
 
-def latency(args: argparse.Namespace, tmp: Path) -> dict[str, list[float]]:
+#: In the page: the time of the last key or mouse press (capture phase, before viser sees it).
+_PRESS_CLOCK_JS = """() => {
+    window.__pressed = null;
+    for (const ev of ['keydown', 'mousedown'])
+        window.addEventListener(ev, () => { window.__pressed = performance.now(); }, {capture: true});
+}"""
+
+#: Resolves with [status seen, next frame] in page time: the status line is seen on the DOM
+#: change that carries it; "next frame" is two animation frames later, by when the frame that
+#: applied the overlays has been handed to the compositor.
+_UNTIL_SHOWN_JS = """([text, timeoutMs]) => new Promise((resolve, reject) => {
+    const has = () => document.body.textContent.replace(/\\s+/g, ' ').includes(text);
+    const done = () => {
+        const seen = performance.now();
+        requestAnimationFrame(() => requestAnimationFrame(() => resolve([window.__pressed, seen, performance.now()])));
+    };
+    if (has()) { done(); return; }
+    const obs = new MutationObserver(() => { if (has()) { obs.disconnect(); clearTimeout(timer); done(); } });
+    const timer = setTimeout(() => { obs.disconnect(); reject(new Error('timed out: ' + text)); }, timeoutMs);
+    obs.observe(document.body, {subtree: true, childList: true, characterData: true});
+})"""
+
+
+def until_shown(page, text: str, timeout: float) -> tuple[float, float]:
+    """Seconds from the last press to the status line, and to the frame after it."""
+    pressed, seen, frame = page.evaluate(_UNTIL_SHOWN_JS, [text, timeout * 1000])
+    return (seen - pressed) / 1e3, (frame - pressed) / 1e3
+
+
+def latency(args: argparse.Namespace, tmp: Path) -> dict[str, list]:
     """On the bundled demo set (240 x 240 Jacquard-layout scenes), as ``cmacf-viz serve`` opens it."""
     from cmacf_viz.data.open import open_dataset
     from cmacf_viz.data.synth import demo_path
@@ -59,38 +92,38 @@ def latency(args: argparse.Namespace, tmp: Path) -> dict[str, list[float]]:
     for m in models:
         cli += ["--model", m]
     srv = ServerProcess(cli, env={"OMP_NUM_THREADS": str(args.threads), "XDG_DATA_HOME": str(tmp / "xdg")})
-    out: dict[str, list[float]] = {"cold": [], "warm": []}
+    out: dict[str, list] = {"cold": [], "warm": [], "cold_frame": [], "warm_frame": []}
     try:
         with browser_page() as page:
             open_viewer(page, srv.url)
+            page.evaluate(_PRESS_CLOCK_JS)
             wait_text(page, ready_text(stems[0], len(models)), timeout=300)
             page.wait_for_timeout(args.settle * 1000)  # let the prefetch of sample 1 finish
             # Cold: samples 2, 4, ... were never predicted (prefetch only reaches i + 1).
             cold_ids = stems[2::2]
             for sid in cold_ids:
                 jump(page, sid)
-                t0 = time.perf_counter()
                 page.get_by_role("button", name="go").click()
-                wait_text(page, ready_text(sid, len(models)), timeout=300)
-                out["cold"].append(time.perf_counter() - t0)
+                seen, frame = until_shown(page, ready_text(sid, len(models)), timeout=300)
+                out["cold"].append(seen)
+                out["cold_frame"].append(frame)
                 page.wait_for_timeout(args.settle * 1000)
             # Warm: step back and forth through samples that are cached by now.
-            current = stems.index(cold_ids[-1]) if cold_ids else 0
-            lo = max(0, current - 4)
-            step = -1
-            for _ in range(args.warm_steps):
-                if not lo <= current + step <= stems.index(cold_ids[-1]) if cold_ids else 0:
+            hi = stems.index(cold_ids[-1]) if cold_ids else 0
+            lo, current, step = max(0, hi - 4), hi, -1
+            for _ in range(args.warm_steps if hi > lo else 0):
+                if not lo <= current + step <= hi:
                     step = -step
                 current += step
-                t0 = time.perf_counter()
                 page.keyboard.press("p" if step < 0 else "n")
-                wait_text(page, ready_text(stems[current], len(models)), timeout=60)
-                out["warm"].append(time.perf_counter() - t0)
+                seen, frame = until_shown(page, ready_text(stems[current], len(models)), timeout=60)
+                out["warm"].append(seen)
+                out["warm_frame"].append(frame)
                 page.wait_for_timeout(500)
             page.get_by_text("Latency", exact=True).click()  # open the folder to read the table
             page.wait_for_timeout(300)
             stages = page.inner_text("body")
-            out["stages"] = [stages[stages.find("load "):stages.find("(ms; queue")]]  # type: ignore[list-item]
+            out["stages"] = [stages[stages.find("load "):stages.find("(ms; queue")]]
     finally:
         srv.stop()
     return out
@@ -136,14 +169,16 @@ def watch_fps(args: argparse.Namespace, tmp: Path) -> tuple[float, int, float]:
         with browser_page() as page:
             open_viewer(page, srv.url)
             wait_text(page, "overlays 1/1 ready", timeout=120)
+            # Each frame id the status line shows, timed on DOM change (no polling timer, which
+            # would take CPU from the page being measured).
             page.evaluate("""() => {
                 window.__shown = [];
                 let last = null;
-                setInterval(() => {
+                new MutationObserver(() => {
                     const t = document.body.textContent.replace(/\\s+/g, ' ');
                     const m = t.match(/(w\\d{5}) · overlays 1\\/1 ready/);
                     if (m && m[1] !== last) { last = m[1]; window.__shown.push([m[1], performance.now()]); }
-                }, 5);
+                }).observe(document.body, {subtree: true, childList: true, characterData: true});
             }""")
             th = threading.Thread(target=writer, daemon=True)
             th.start()
@@ -268,6 +303,8 @@ def main() -> None:
             vals = ", ".join(f"{v * 1e3:.0f}" for v in res[k])
             target = 1500 if k == "cold" else 300
             print(f"{k:5s}: median {med.get(k, float('nan')):7.0f} ms  (target <= {target} ms)  runs: {vals}")
+            if res[f"{k}_frame"]:
+                print(f"       to the next frame: median {statistics.median(res[f'{k}_frame']) * 1e3:7.0f} ms")
         if "cold" in med and "warm" in med:
             print(f"cold / warm = {med['cold'] / med['warm']:.1f}x")
         stage_text = re.sub(r"\s+", " ", res.get("stages", [""])[0])

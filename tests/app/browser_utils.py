@@ -108,11 +108,23 @@ def open_viewer(page, url: str, timeout: float = 60.0) -> None:
     raise AssertionError("page never logged Connected!; console: " + " | ".join(page.console_log[-20:]))
 
 
+#: Resolves once the page text contains ``text``, checking on each DOM change (a
+#: MutationObserver) rather than on a timer: polling the whole page's text every few ms takes
+#: CPU from the software-rendered page being measured.
+_WAIT_TEXT_JS = """([text, timeoutMs]) => new Promise((resolve, reject) => {
+    const has = () => document.body.textContent.replace(/\\s+/g, ' ').includes(text);
+    if (has()) { resolve(true); return; }
+    const obs = new MutationObserver(() => { if (has()) { obs.disconnect(); clearTimeout(timer); resolve(true); } });
+    const timer = setTimeout(() => { obs.disconnect(); reject(new Error('timed out waiting for: ' + text)); },
+                             timeoutMs);
+    obs.observe(document.body, {subtree: true, childList: true, characterData: true});
+})"""
+
+
 def wait_text(page, text: str, timeout: float = 60.0) -> float:
     """Wait until the page's text contains ``text``; returns the seconds waited."""
     t0 = time.perf_counter()
-    page.wait_for_function("t => document.body.textContent.replace(/\\s+/g, ' ').includes(t)", arg=text,
-                           polling=10, timeout=timeout * 1000)
+    page.evaluate(_WAIT_TEXT_JS, [text, timeout * 1000])
     return time.perf_counter() - t0
 
 
