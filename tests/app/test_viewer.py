@@ -312,3 +312,53 @@ def test_watch_holds_back_a_frame_while_it_is_written(server, small_predictors, 
         assert app.store.get(1).rgb is not None and app.store.get(1).depth is not None
     finally:
         app.stop()
+
+
+def test_stepping_keeps_the_point_program_anchor(app, server) -> None:
+    tab, s = open_tab(app, server)
+    settle(app)
+    anchor = tab.last("PointCloudMessage", "/panels/gt/program-anchor")
+    # Two points, so the colours are per vertex: the same shader program as the real cloud's.
+    assert anchor is not None and anchor.props.points.shape == (2, 3) and anchor.props.colors.shape == (2, 3)
+    tab.clear()
+    s.go(+1)
+    settle(app)
+    # A new sample re-sends the cloud but not the anchor, which keeps the program compiled.
+    assert "/cloud/points" in tab.names("PointCloudMessage")
+    assert "/panels/gt/program-anchor" not in tab.names("PointCloudMessage")
+    # The depth panel carries no rectangle node: its GT is drawn into the image.
+    assert "/panels/depth/rects" not in tab.names("LineSegmentsMessage")
+
+
+def test_score_labels_are_updated_in_place_and_hidden_when_not_needed(server) -> None:
+    from cmacf_viz.app import render
+    from cmacf_viz.app.layout import ImagePlane
+    from cmacf_viz.core.prediction import Prediction
+
+    tab = synthetic_client(server)
+    plane = ImagePlane((0.0, 0.0, 0.0), 1.0, 100, 100)
+    three = Prediction("m", "a", [[30, 30, 0, 20, 10], [60, 60, 0.5, 20, 10], [50, 20, 1.0, 20, 10]], [0.9, 0.8, 0.7])
+    handles = render.draw_score_labels(tab.client.scene, "/p/scores", three, plane, 3)
+    assert sorted(tab.names("LabelMessage")) == ["/p/scores/0", "/p/scores/1", "/p/scores/2"]
+    tab.clear()
+    one = Prediction("m", "b", [[10, 10, 0, 20, 10]], [0.5])
+    again = render.draw_score_labels(tab.client.scene, "/p/scores", one, plane, 3, handles=handles)
+    assert again is handles and tab.names("LabelMessage") == []  # nothing re-created
+    assert handles["/p/scores/0"].text == "1: 0.50" and handles["/p/scores/0"].visible
+    assert not handles["/p/scores/1"].visible and not handles["/p/scores/2"].visible
+    sent = {m.name for m in tab.messages if type(m).__name__ == "SceneNodeUpdateMessage"}
+    assert "/p/scores/0" in sent
+
+
+def test_gt_is_drawn_into_the_depth_image_at_display_scale() -> None:
+    from cmacf_viz.app import render
+
+    img = np.zeros((48, 64, 3), np.uint8)
+    g = np.array([[64.0, 48.0, 0.0, 40.0, 20.0], [np.nan] * 5])  # in a 128 x 96 original; a NaN row
+    out = render.burn_rects(img, g, (0, 255, 0), full_width=128)
+    assert not img.any(), "the input is not modified"
+    green = out[..., 1] > 100
+    # Axis-aligned 40 x 20 at (64, 48) in the original = 20 x 10 at (32, 24) here: edges at
+    # x = 32 +- 10 and y = 24 +- 5 (pixel centres), nothing in the middle or far outside.
+    assert green[24, 22] and green[24, 41] and green[19, 32] and green[28, 32]
+    assert not green[24, 32] and not green[5, 5] and green.sum() < 2 * (20 + 10) * 3
