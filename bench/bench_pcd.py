@@ -3,10 +3,13 @@
 The per-line parse is what the community ``d.tiff`` tool does (GG-CNN's ``DepthImage.from_pcd``
 style): read the lines, split each, skip non-point lines, ``np.sqrt`` per point into an image.
 A 250,000-point ascii PCD in the real Cornell header layout is written to a temp dir; each
-method runs several times and the best time counts (the machine is shared: ratios matter,
-absolute times drift). Targets: >= 10x faster and < 0.5 s.
+method runs after one untimed warm-up (imports, allocator), then in rounds of one per-line parse
+and three of ours, so both see the same load, and the best time of each counts (the machine is
+shared and its load comes in phases of seconds: noise only ever adds time, so the minimum over
+a few seconds is the estimate; ratios matter, absolute times drift). Targets: >= 10x faster and
+< 0.5 s.
 
-    .venv/bin/python bench/bench_pcd.py [--points 250000] [--repeats 5]
+    .venv/bin/python bench/bench_pcd.py [--points 250000] [--rounds 8]
 """
 
 from __future__ import annotations
@@ -59,22 +62,23 @@ def timed(fn):  # noqa: ANN001, ANN201
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--points", type=int, default=250_000)
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--rounds", type=int, default=8)
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "pcd0100.txt"
         make_cloud(path, args.points)
         size_mb = path.stat().st_size / 1e6
-        # Interleaved, so both see the same load on a shared machine; best time of each counts.
         fast_times, slow_times, fast_cpu, slow_cpu = [], [], [], []
-        for k in range(args.repeats):
-            t, c, fast = timed(lambda: pcd_to_depth(path))
-            fast_times.append(t)
-            fast_cpu.append(c)
-            if k < max(1, args.repeats // 2):
-                t, c, slow = timed(lambda: per_line_depth(path))
-                slow_times.append(t)
-                slow_cpu.append(c)
+        pcd_to_depth(path)
+        per_line_depth(path)
+        for _ in range(args.rounds):
+            t, c, slow = timed(lambda: per_line_depth(path))
+            slow_times.append(t)
+            slow_cpu.append(c)
+            for _ in range(3):
+                t, c, fast = timed(lambda: pcd_to_depth(path))
+                fast_times.append(t)
+                fast_cpu.append(c)
         t_fast, t_slow = min(fast_times), min(slow_times)
     fast = np.asarray(fast)
     same = np.allclose(np.nan_to_num(fast, nan=0.0), np.asarray(slow), rtol=0, atol=1e-6)

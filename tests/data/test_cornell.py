@@ -85,6 +85,17 @@ def test_txt_depth_equals_a_per_point_computation(tmp_path: Path) -> None:
     assert np.isfinite(depth).sum() == len(index)
 
 
+def test_txt_depth_is_within_one_float32_ulp_of_a_float64_parse(tmp_path: Path) -> None:
+    """Coordinates parse as float32 for speed; the depth must still match float64 to one ulp."""
+    rng = np.random.default_rng(6)
+    index = np.sort(rng.choice(480 * 640, 20_000, replace=False))
+    path = write_cornell_pcd(tmp_path / "pcd0501.txt", rng.normal([1500, -600, -100], [300, 200, 50], (20_000, 3)), index)
+    rows = np.array([line.split() for line in path.read_text().splitlines()[10:]], dtype=np.float64)
+    reference = (np.linalg.norm(rows[:, :3], axis=1) / 1000).astype(np.float32)
+    got = pcd_to_depth(path).reshape(-1)[index]
+    assert np.all(np.abs(got - reference) <= np.spacing(reference))
+
+
 def test_depth_source_option_and_inpaint(cornell_root: Path) -> None:
     with pytest.raises(MissingFileError, match="pcd0100.txt"):
         CornellDataset(cornell_root, depth_source="txt").load(0)
