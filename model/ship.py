@@ -4,7 +4,8 @@
 
 For each of cmacf, grconvnet3, ggcnn, se-resunet, tf-grasp whose run has written a best
 checkpoint (``runs/train/<name>/<name>.{safetensors,json}``; a run still training is shipped as
-its best epoch so far, and the card says so):
+its best epoch so far, and the card says so; a model whose run folder is gone, as runs/ does
+not outlive a machine, is re-shipped from the weights and card model/ already holds):
 
 1. write ``model/<name>.safetensors`` (fp16 storage where fp32 would exceed 10 MB) and
    ``model/<name>.json``;
@@ -318,14 +319,23 @@ def write_card(card: ModelCard, path: Path) -> None:
     os.replace(tmp, path)
 
 
-def ship_model(name: str, args: argparse.Namespace, sets: dict[str, EvalSet | None]) -> Shipped | None:
+def status_from_card(card: ModelCard) -> RunStatus:
+    """The run's completion state as the shipped card recorded it (its run folder is gone)."""
+    td = card.training_data
+    best = td.get("best_epoch")
+    return RunStatus(planned_epochs=td.get("epochs_planned"), final_epochs=None,
+                     commands=list(td.get("commands", [])), completed_epochs=int(td.get("epochs_completed_at_ship", 0)),
+                     best_epoch=best - 1 if isinstance(best, int) else None, finished=bool(td.get("finished")))
+
+
+def ship_from_run(name: str, args: argparse.Namespace) -> tuple[ModelCard, RunStatus, str, int, dict] | None:
+    """Copy the run's best checkpoint into model/ (unless unchanged). None: the run has none."""
     run_dir = args.train_dir / name
     status = run_status(run_dir)
     out_stem = args.model_dir / name
     with tempfile.TemporaryDirectory() as tmp:
         snap = snapshot(run_dir, name, Path(tmp))
         if snap is None:
-            print(f"[{name}] no checkpoint in {rel(run_dir)} yet: not shipped", flush=True)
             return None
         source_sha = sha256(snap.with_suffix(".safetensors"))
         model, card = load_checkpoint(snap)
@@ -338,6 +348,38 @@ def ship_model(name: str, args: argparse.Namespace, sets: dict[str, EvalSet | No
     new_card = ship_card(card, name, run_dir, status, storage, source_sha)
     if not same_source or args.force:
         save_checkpoint(model, new_card, out_stem, half=storage == "fp16")
+    # The trainer's own test figures (fp32 weights, its process) stay beside the stored weights' ones.
+    train_metrics = {"train_run_test_accuracy": card.metrics["accuracy"]} if card.metrics.get("accuracy") else {}
+    return new_card, status, storage, params, train_metrics
+
+
+def ship_from_model_dir(name: str, args: argparse.Namespace) -> tuple[ModelCard, RunStatus, str, int, dict] | None:
+    """Re-ship what model/ already holds when its run folder is gone (runs/ does not outlive a
+    machine): the weights and the training record stay as they are, the evaluations and the
+    latency are redone. None: nothing shipped either."""
+    out_stem = args.model_dir / name
+    if not (out_stem.with_suffix(".json").is_file() and out_stem.with_suffix(".safetensors").is_file()):
+        return None
+    model, card = load_checkpoint(out_stem)
+    params = sum(p.numel() for p in model.parameters())
+    storage = str(card.extra.get("storage", "fp32"))
+    keep = {k: card.metrics[k] for k in ("train_run_test_accuracy",) if k in card.metrics}
+    return card, status_from_card(card), storage, params, keep
+
+
+def ship_model(name: str, args: argparse.Namespace, sets: dict[str, EvalSet | None]) -> Shipped | None:
+    source = ship_from_run(name, args)
+    if source is None:
+        source = ship_from_model_dir(name, args)
+        if source is None:
+            print(f"[{name}] no checkpoint in {rel(args.train_dir / name)} or {rel(args.model_dir)}: not shipped",
+                  flush=True)
+            return None
+        print(f"[{name}] no run in {rel(args.train_dir / name)}: re-evaluating the weights already in "
+              f"{rel(args.model_dir)}", flush=True)
+    new_card, status, storage, params, train_metrics = source
+    out_stem = args.model_dir / name
+    shipped_card = out_stem.with_suffix(".json")
     weights = out_stem.with_name(f"{name}.safetensors")
     weights.chmod(0o644)  # the atomic writer's temp file is private; shipped files are for everyone
     file_bytes = weights.stat().st_size
@@ -364,9 +406,7 @@ def ship_model(name: str, args: argparse.Namespace, sets: dict[str, EvalSet | No
               + " ".join(f"{k}={100 * v:.1f}" for k, v in res.accuracy_dict().items())
               + f" ({time.perf_counter() - t0:.1f} s)", flush=True)
     test = results["synthetic-test"]
-    metrics = dict(new_card.metrics)
-    if card.metrics.get("accuracy") is not None:  # the trainer's own test figures (fp32 weights)
-        metrics["train_run_test_accuracy"] = card.metrics["accuracy"]
+    metrics = {**new_card.metrics, **train_metrics}
     metrics.update({"accuracy": test.accuracy_dict(), "test_samples": test.samples, "iou_mode": "raster",
                     "top_n": 1, "accuracy_data": "synthetic-test: " + sets["synthetic-test"].doc["data"],
                     "evaluations": evaluations, "evaluated_weights_sha256": weights_sha,
