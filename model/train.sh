@@ -1,23 +1,31 @@
 #!/usr/bin/env bash
 # The commands that made the shipped checkpoints (see model/README.md). Run from the repo root.
 # Data: `cmacf-viz synth runs/synth2000 --scenes 2000 --seed 1 --size 240 --clutter 1-3`.
-# The five runs went side by side on the 2-core CPU (CMACF-Net at normal priority, the others
-# niced); each resumes from its last state, and was stopped at a fixed wall-clock deadline (its
-# card records the epochs it completed) and then finalised with `--epochs <completed>`.
+# Each run resumes from its last state (`--resume`), so a stopped machine loses at most an epoch.
 set -euo pipefail
 DATA=${DATA:-runs/synth2000}
 OUT=${OUT:-runs/train}
 CLI=${CLI:-.venv/bin/cmacf-viz}
 common=(--data "$DATA" --batch-size 8 --workers 0 --no-progress --seed 123 --resume)
-run() { # nice name size epochs [extra…]
-  local nice=$1 name=$2 size=$3 epochs=$4; shift 4
+run() { # threads nice name size epochs [extra…]
+  local threads=$1 nice=$2 name=$3 size=$4 epochs=$5; shift 5
   mkdir -p "$OUT/$name"
-  OMP_NUM_THREADS=1 nice -n "$nice" "$CLI" train --model "$name" --out "$OUT/$name" --size "$size" \
+  OMP_NUM_THREADS=$threads nice -n "$nice" "$CLI" train --model "$name" --out "$OUT/$name" --size "$size" \
     --epochs "$epochs" "${common[@]}" "$@" >>"$OUT/$name.log" 2>&1
 }
-run 0 cmacf 112 12 &
-run 5 grconvnet3 112 8 &
-run 10 ggcnn 120 10 &
-run 10 se-resunet 112 6 --config base_width=16 &
-run 10 tf-grasp 224 6 --config embed_dim=32 &
-wait
+# The four baselines (2026-12-13): side by side on the 2-core CPU, niced; each was stopped at a
+# fixed wall-clock deadline (its card records the epochs it completed) and then finalised with
+# `--epochs <completed>`.
+if [[ "${BASELINES:-1}" == 1 ]]; then
+  run 1 5 grconvnet3 112 8 &
+  run 1 10 ggcnn 120 10 &
+  run 1 10 se-resunet 112 6 --config base_width=16 &
+  run 1 10 tf-grasp 224 6 --config embed_dim=32 &
+  wait
+fi
+# CMACF-Net (2026-12-15): alone on the machine, both cores, bf16 autocast (AMX), 20 epochs.
+# (The 2026-12-13 run shared the CPU with the four above, fp32, and was stopped after 9 of 12
+# epochs at 84.5 %.)
+if [[ "${CMACF:-1}" == 1 ]]; then
+  run 2 0 cmacf 112 20 --precision bf16
+fi
