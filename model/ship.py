@@ -328,7 +328,19 @@ def status_from_card(card: ModelCard) -> RunStatus:
                      best_epoch=best - 1 if isinstance(best, int) else None, finished=bool(td.get("finished")))
 
 
-def ship_from_run(name: str, args: argparse.Namespace) -> tuple[ModelCard, RunStatus, str, int, dict] | None:
+@dataclass
+class ShipSource:
+    """Where a model's shipped weights come from: the card to ship, the run's state, the storage
+    (fp32/fp16), the parameter count and the trainer's own test figures to keep in the card."""
+
+    card: ModelCard
+    status: RunStatus
+    storage: str
+    params: int
+    train_metrics: dict[str, Any]
+
+
+def ship_from_run(name: str, args: argparse.Namespace) -> ShipSource | None:
     """Copy the run's best checkpoint into model/ (unless unchanged). None: the run has none."""
     run_dir = args.train_dir / name
     status = run_status(run_dir)
@@ -350,10 +362,10 @@ def ship_from_run(name: str, args: argparse.Namespace) -> tuple[ModelCard, RunSt
         save_checkpoint(model, new_card, out_stem, half=storage == "fp16")
     # The trainer's own test figures (fp32 weights, its process) stay beside the stored weights' ones.
     train_metrics = {"train_run_test_accuracy": card.metrics["accuracy"]} if card.metrics.get("accuracy") else {}
-    return new_card, status, storage, params, train_metrics
+    return ShipSource(new_card, status, storage, params, train_metrics)
 
 
-def ship_from_model_dir(name: str, args: argparse.Namespace) -> tuple[ModelCard, RunStatus, str, int, dict] | None:
+def ship_from_model_dir(name: str, args: argparse.Namespace) -> ShipSource | None:
     """Re-ship what model/ already holds when its run folder is gone (runs/ does not outlive a
     machine): the weights and the training record stay as they are, the evaluations and the
     latency are redone. None: nothing shipped either."""
@@ -364,7 +376,7 @@ def ship_from_model_dir(name: str, args: argparse.Namespace) -> tuple[ModelCard,
     params = sum(p.numel() for p in model.parameters())
     storage = str(card.extra.get("storage", "fp32"))
     keep = {k: card.metrics[k] for k in ("train_run_test_accuracy",) if k in card.metrics}
-    return card, status_from_card(card), storage, params, keep
+    return ShipSource(card, status_from_card(card), storage, params, keep)
 
 
 def ship_model(name: str, args: argparse.Namespace, sets: dict[str, EvalSet | None]) -> Shipped | None:
@@ -377,7 +389,7 @@ def ship_model(name: str, args: argparse.Namespace, sets: dict[str, EvalSet | No
             return None
         print(f"[{name}] no run in {rel(args.train_dir / name)}: re-evaluating the weights already in "
               f"{rel(args.model_dir)}", flush=True)
-    new_card, status, storage, params, train_metrics = source
+    new_card, status, storage = source.card, source.status, source.storage
     out_stem = args.model_dir / name
     shipped_card = out_stem.with_suffix(".json")
     weights = out_stem.with_name(f"{name}.safetensors")
@@ -406,14 +418,14 @@ def ship_model(name: str, args: argparse.Namespace, sets: dict[str, EvalSet | No
               + " ".join(f"{k}={100 * v:.1f}" for k, v in res.accuracy_dict().items())
               + f" ({time.perf_counter() - t0:.1f} s)", flush=True)
     test = results["synthetic-test"]
-    metrics = {**new_card.metrics, **train_metrics}
+    metrics = {**new_card.metrics, **source.train_metrics}
     metrics.update({"accuracy": test.accuracy_dict(), "test_samples": test.samples, "iou_mode": "raster",
                     "top_n": 1, "accuracy_data": "synthetic-test: " + sets["synthetic-test"].doc["data"],
                     "evaluations": evaluations, "evaluated_weights_sha256": weights_sha,
                     "evaluated_code_sha256": CODE_SHA})
     new_card.metrics = metrics
     write_card(new_card, shipped_card)
-    return Shipped(name, new_card, out_stem, results, params, file_bytes, storage, status)
+    return Shipped(name, new_card, out_stem, results, source.params, file_bytes, storage, status)
 
 
 def ship_baseline(args: argparse.Namespace, sets: dict[str, EvalSet | None]) -> dict[str, EvalResult]:
