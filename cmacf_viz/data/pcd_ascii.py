@@ -120,7 +120,7 @@ def pcd_to_depth(path: str | Path, shape: tuple[int, int] = CORNELL_SHAPE) -> np
 
     depth = |(x, y, z)| / 1000 (mm to m, distance from the robot-base origin, as the community
     ``d.tiff`` files); pixel = ``index`` 0-based, row = index // width, col = index % width.
-    Coordinates are parsed as float32 (a tenth of the parse time; the ascii values carry 7
+    Coordinates are parsed as float32 (about 10 % faster than float64; the ascii values carry 7
     significant digits) and the distance is taken in float64: the depth is within one float32
     ulp (0.24 um at 2 m) of a float64 parse.
     """
