@@ -11,7 +11,7 @@ HOST ?= 127.0.0.1
 PORT ?= 8080
 PYTEST_ARGS ?=
 
-.PHONY: setup setup-test serve test lint bench clean
+.PHONY: setup setup-test serve test docs-shots lint bench clean
 
 $(VENV)/.stamp-apt-runtime:
 	@missing=""; for p in $(APT_RUNTIME); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
@@ -48,6 +48,11 @@ serve: setup
 
 test: setup-test
 	$(VENV)/bin/python -m pytest -q -ra $(PYTEST_ARGS)
+
+# The docs' screenshots come from the browser tests: `make test` writes them to a temporary folder
+# (the tree stays clean); this target runs the same tests with docs/img/ as their folder.
+docs-shots: setup-test
+	CMACF_DOCS_SHOTS=1 $(VENV)/bin/python -m pytest -q -ra -m browser $(PYTEST_ARGS)
 
 lint: setup-test
 	$(VENV)/bin/ruff check cmacf_viz tests bench

@@ -21,6 +21,17 @@ def require_shared(path: Path) -> Path:
 
 
 @pytest.fixture(scope="session")
+def shots_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Where browser tests save screenshots: a temporary folder, so that ``make test`` leaves the
+    working tree clean; ``docs/img`` when ``CMACF_DOCS_SHOTS=1`` (``make docs-shots``)."""
+    if os.environ.get("CMACF_DOCS_SHOTS") == "1":
+        out = REPO / "docs" / "img"
+        out.mkdir(parents=True, exist_ok=True)
+        return out
+    return tmp_path_factory.mktemp("shots")
+
+
+@pytest.fixture(scope="session")
 def shared_data() -> Path:
     return require_shared(SHARED_DATA)
 

@@ -1,7 +1,8 @@
 """The viewer in a real Chromium against a real ``cmacf-viz serve`` (one server, one page).
 
 Steps run in order inside one test (starting Chromium and the models once keeps the suite
-short on a 2-core machine); screenshots go to docs/img/ for docs/viewer.md.
+short on a 2-core machine); screenshots go to a temporary folder
+(``make docs-shots`` writes them to docs/img/ for docs/viewer.md).
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ def served(tmp_path_factory):
     assert rc == 0, srv.output
 
 
-def test_viewer_in_chromium(served) -> None:
+def test_viewer_in_chromium(served, shots_dir: Path) -> None:
     srv, stems = served
     with browser_page() as page:
         open_viewer(page, srv.url)
@@ -57,7 +58,7 @@ def test_viewer_in_chromium(served) -> None:
         close_notifications(page)
         page.wait_for_timeout(800)
         first = canvas_shot(page)
-        save_small_png(page_png(page), IMG / "viewer-overview.png")
+        save_small_png(page_png(page), shots_dir / "viewer-overview.png")
 
         # Next via the hotkey changes the sample and the scene.
         page.keyboard.press("n")
@@ -74,7 +75,7 @@ def test_viewer_in_chromium(served) -> None:
         page.keyboard.press("h")
         after = wait_changed(page, before)
         assert changed_fraction(before, after) > 0.002, "heatmap toggle did not change the canvas"
-        save_small_png(page_png(page), IMG / "viewer-angle-heatmap.png")
+        save_small_png(page_png(page), shots_dir / "viewer-angle-heatmap.png")
 
         # The 3D view shows the point cloud: hiding it changes the cloud panel's pixels.
         page.wait_for_timeout(500)
@@ -98,7 +99,7 @@ def test_viewer_in_chromium(served) -> None:
         page.mouse.move(cx + 60, cy - 90, steps=8)
         page.mouse.up()
         page.wait_for_timeout(1500)
-        save_small_png(page_png(page), IMG / "viewer-3d.png")
+        save_small_png(page_png(page), shots_dir / "viewer-3d.png")
 
 
 def screen_of(page, panel_key: str, uv: tuple[float, float]) -> tuple[float, float]:
@@ -133,7 +134,7 @@ def page_png(page):
 
 
 def test_screenshots_are_small() -> None:
-    shots = sorted(Path(IMG).glob("viewer-*.png"))
+    shots = sorted(Path(IMG).glob("viewer-*.png"))  # the committed docs screenshots
     if not shots:
         pytest.skip("no screenshots yet (run the browser test first)")
     for p in shots:

@@ -1,6 +1,7 @@
 """GT editing in a real Chromium against a real ``cmacf-viz serve``: drag a handle and check the
 label file on disk, undo restores it byte for byte, two pages editing the same sample both keep
-their edits. Screenshots go to docs/img/ for docs/labels.md."""
+their edits. Screenshots go to a temporary
+folder (``make docs-shots`` writes them to docs/img/ for docs/labels.md)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from browser_utils import (
-    REPO,
     ServerProcess,
     browser_page,
     canvas_shot,
@@ -24,7 +24,6 @@ from labels_frames import write_scene_frames
 from cmacf_viz.data.labelfile import LabelFile
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(300)]
-IMG = REPO / "docs" / "img"
 
 
 @pytest.fixture(scope="module")
@@ -101,7 +100,7 @@ def drag_mouse(page, start: tuple[float, float], delta: tuple[float, float], ste
     page.mouse.up()
 
 
-def test_drag_undo_and_two_pages(served) -> None:
+def test_drag_undo_and_two_pages(served, shots_dir) -> None:
     srv, stems, data, xdg, pristine = served
     with browser_page() as page:
         page.set_default_timeout(120_000)  # software GL on a shared 2-core machine is slow
@@ -122,7 +121,7 @@ def test_drag_undo_and_two_pages(served) -> None:
         wait_text(page, "rectangle 0 of 2")
         page.wait_for_timeout(800)
         show_editor_panel(page)
-        save_small_png(page_png(page), IMG / "labels-select.png")
+        save_small_png(page_png(page), shots_dir / "labels-select.png")
 
         # Drag the rotate handle (magenta) up: the file on disk changes angle only.
         drag_mouse(page, blob(canvas_shot(page), "rotate"), (-10, -50))
@@ -131,7 +130,7 @@ def test_drag_undo_and_two_pages(served) -> None:
         assert abs(g[0, 2]) > np.radians(10) and g[0, 3] == 40 and g[0, 4] == 12
         assert (data / f"{stems[0]}_grasps.txt").read_bytes() == pristine  # overlay mode
         page.wait_for_timeout(500)
-        save_small_png(page_png(page), IMG / "labels-drag.png")
+        save_small_png(page_png(page), shots_dir / "labels-drag.png")
 
         # Drag a jaw end: opening changes, the other end stays.
         before = LabelFile.read(overlay_file(xdg, stems[0])).grasps()[0]
@@ -150,7 +149,7 @@ def test_drag_undo_and_two_pages(served) -> None:
         # Training-target preview (middle third of each rectangle).
         page.keyboard.press("t")
         page.wait_for_timeout(1500)
-        save_small_png(page_png(page), IMG / "labels-target.png")
+        save_small_png(page_png(page), shots_dir / "labels-target.png")
         page.keyboard.press("t")
 
         # A second page on the same sample: each page edits a different rectangle.

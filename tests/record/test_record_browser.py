@@ -55,7 +55,7 @@ def _cell_of(mask: np.ndarray, grid_h: int, width: int) -> tuple[int, int] | Non
     return int(np.median(ys) >= grid_h / 2), int(np.median(xs) >= width / 2)
 
 
-def test_recording_in_the_web_viewer(tmp_path, jacquard_samples):
+def test_recording_in_the_web_viewer(tmp_path, jacquard_samples, shots_dir):
     from PIL import Image
     from playwright.sync_api import sync_playwright
 
@@ -109,7 +109,7 @@ def test_recording_in_the_web_viewer(tmp_path, jacquard_samples):
     finally:
         rp.stop(proc)
     assert proc.poll() is not None, "the viewer is still running"
-    out = REPO / "docs" / "img" / "recordings.png"
+    out = shots_dir / "recordings.png"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_bytes(shot)
     assert all(cells.values()), f"model rectangles not found on screen: {cells}"
