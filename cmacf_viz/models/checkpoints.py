@@ -218,9 +218,18 @@ def load_checkpoint(
     stem_or_path: str | Path, map_location: str | torch.device = "cpu"
 ) -> tuple[nn.Module, ModelCard]:
     """Rebuild the card's model from the registry, load its weights, return it in eval mode."""
+    weights_path, card_path = checkpoint_paths(stem_or_path)
+    return load_checkpoint_pair(weights_path, card_path, map_location)
+
+
+def load_checkpoint_pair(
+    weights_path: Path, card_path: Path, map_location: str | torch.device = "cpu"
+) -> tuple[nn.Module, ModelCard]:
+    """:func:`load_checkpoint` for weights and card given as two paths (a file whose name does
+    not follow the ``<stem>.safetensors`` convention, found by its content)."""
     from cmacf_viz.models.registry import create_model
 
-    weights_path, card_path = checkpoint_paths(stem_or_path)
+    weights_path, card_path = Path(weights_path), Path(card_path)
     if not card_path.is_file():
         raise CheckpointError(f"{card_path}: model card not found (expected next to the weights)")
     if not weights_path.is_file():

@@ -120,19 +120,20 @@ def _collect_state(obj: Any, prefix: str = "") -> dict[str, torch.Tensor]:
     return out
 
 
+def refusal_message(path: str | Path) -> str:
+    """One line: the file, that it is a pickled module, the flag that opens it, the conversion."""
+    return (f"{path}: is a pickled torch module (GR-ConvNet's torch.save(net)), not a state_dict; "
+            "unpickling can run arbitrary code, so it is refused: add --trust-pickle to read it with "
+            f"the restricted unpickler, or convert it once: cmacf-viz convert {path} OUT --trust-pickle")
+
+
 def read_module_pickle(
     path: str | Path, trust_pickle: bool = False
 ) -> tuple[_StandIn, dict[str, torch.Tensor]]:
     """Read a whole-module pickle with the restricted unpickler → (root stand-in, state dict)."""
     path = Path(path)
     if not trust_pickle:
-        raise PickleRefused(
-            f"{path}: this file is a pickled Python object (a whole torch module, as GR-ConvNet's "
-            "torch.save(net)), not a plain state_dict. Unpickling can execute arbitrary code, so it "
-            "is refused by default. If you trust where it came from, opt in (--trust-pickle / "
-            "trust_pickle=True): it is then read with a restricted unpickler that only maps the "
-            "known GR-ConvNet classes to inert stand-ins and copies out the tensors."
-        )
+        raise PickleRefused(refusal_message(path))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # torch warns that the saved class source differs
         try:
@@ -233,13 +234,20 @@ def convert(
 ) -> tuple[Path, Path]:
     """Convert an official checkpoint to ``dst.safetensors`` + ``dst.json`` (done once)."""
     net, prov = load_official(src, model, trust_pickle)
+    fields_ = {"notes": "converted from the official checkpoint by cmacf-viz convert", **card_fields}
+    return save_checkpoint(net, official_card(net, prov, src, **fields_), dst)
+
+
+def official_card(net: nn.Module, prov: dict[str, Any], src: str | Path, **card_fields: Any) -> ModelCard:
+    """The card an official checkpoint gets (on conversion, or when opened directly): marked
+    ``official``, centre-crop inference, the width scale the original training used."""
     name = prov["model"]
     size = model_info(name).input_size
     lowered = str(src).lower()
     dataset = next((d for d in ("cornell", "jacquard") if d in lowered), "unknown")
     defaults: dict[str, Any] = dict(
         source=f"{Path(src).name}: {prov['kind']}",
-        notes="converted from the official checkpoint by cmacf-viz convert",
+        notes="read directly from the official checkpoint",
         # Raw frames have no labels to crop around, so inference crops the centre; the
         # official Cornell training cropped around the GT centre ("label-crop").
         preprocessing={
@@ -249,6 +257,6 @@ def convert(
             "width_scale": ORIGINAL_WIDTH_SCALE.get(name, 150.0),
         },
         training_data={"dataset": dataset, "origin": "official release of the original authors"},
+        extra={"official": True},
     )
-    card = ModelCard.for_model(net, **{**defaults, **card_fields})
-    return save_checkpoint(net, card, dst)
+    return ModelCard.for_model(net, **{**defaults, **card_fields})

@@ -27,13 +27,26 @@ from cmacf_viz.pipeline.preprocess import (
     map_px_scale,
     network_input,
 )
-from cmacf_viz.pipeline.zoo import checkpoint_stem, shipped_checkpoint
+from cmacf_viz.pipeline.zoo import shipped_checkpoint
 
 PRECISIONS = ("fp32", "bf16")
+#: What an instance's weights are, as its title says: random init, a checkpoint shipped in
+#: ``model/``, an official release (opened from the authors' file, or a shipped card marked
+#: official), or any other file (the title then shows just its name).
+KINDS = ("untrained", "shipped", "official", "file")
 
 
 def _weights(stem: Path) -> Path:
     return stem.with_name(stem.name + ".safetensors")
+
+
+def _in_model_dir(path: Path) -> bool:
+    from cmacf_viz.pipeline.zoo import model_dir
+
+    try:
+        return path.resolve().parent == model_dir().resolve()
+    except OSError:
+        return False
 
 
 class PredictorError(RuntimeError):
@@ -64,10 +77,13 @@ class Predictor:
                  precision: str = "fp32", decode: DecodeParams | None = None,
                  checkpoint: str | Path | None = None,
                  preprocess: PreprocessConfig | None = None, threads: int | None = None,
-                 fold_bn: bool = True) -> None:
+                 fold_bn: bool = True, label: str | None = None, kind: str | None = None) -> None:
         """``fold_bn``: run a copy of ``model`` with its BatchNorms folded into the convolutions
         (same outputs to float rounding, one pass less over every feature map; see
-        ``bench/bench_models.py``). ``model`` itself is left as it is (only put in eval mode)."""
+        ``bench/bench_models.py``). ``model`` itself is left as it is (only put in eval mode).
+
+        ``label`` names this instance wherever it is shown (default: the network name); ``kind``
+        is one of :data:`KINDS` (default: untrained without a checkpoint, else file)."""
         if precision not in PRECISIONS:
             raise ValueError(f"unknown precision {precision!r}; choose one of {PRECISIONS}")
         if threads is not None:
@@ -84,28 +100,61 @@ class Predictor:
         self.decode = decode if decode is not None else cards.decode_params(card)
         self.preprocess = preprocess if preprocess is not None else cards.preprocess_config(card)
         self.checkpoint = str(checkpoint) if checkpoint is not None else None
+        self.label: str = label if label is not None else self.name
+        if kind is None:
+            kind = "untrained" if self.checkpoint is None else "file"
+        if kind not in KINDS:
+            raise ValueError(f"unknown kind {kind!r}; one of {KINDS}")
+        self.kind: str = kind
+
+    @property
+    def checkpoint_file(self) -> str | None:
+        """The checkpoint's file name (no folder), None when untrained."""
+        return Path(self.checkpoint).name if self.checkpoint is not None else None
+
+    @property
+    def title(self) -> str:
+        """What a panel is titled: label, checkpoint file name and kind where it applies
+        (``grconvnet3 · grconvnet3.safetensors · shipped``, ``grconvnet3 · untrained``)."""
+        parts = [self.label]
+        if self.checkpoint_file is not None:
+            parts.append(self.checkpoint_file)
+        if self.kind != "file":
+            parts.append(self.kind)
+        return " · ".join(parts)
 
     # -- construction -----------------------------------------------------------------------
     @classmethod
     def load(cls, name: str, checkpoint: str | Path | None = None, *, device: str = "cpu",
              precision: str = "fp32", init: str | None = None,
              decode: DecodeParams | None = None, preprocess: PreprocessConfig | None = None,
-             threads: int | None = None) -> Predictor:
-        """``checkpoint`` given: load it; else the shipped ``model/<name>``; else, with
-        ``init="random"``, a freshly initialised model whose card says so; else an error."""
-        from cmacf_viz.models.checkpoints import load_checkpoint
+             threads: int | None = None, trust_pickle: bool = False,
+             label: str | None = None) -> Predictor:
+        """``checkpoint`` given: open it (any accepted format, told from the content: see
+        :func:`cmacf_viz.models.anyfile.open_checkpoint`); else the shipped ``model/<name>``;
+        else, with ``init="random"``, a freshly initialised model whose card says so; else an
+        error. ``trust_pickle`` lets a GR-ConvNet whole-module pickle through the restricted
+        unpickler. See :mod:`cmacf_viz.pipeline.instances` for ``--model`` specs."""
+        from cmacf_viz.models.anyfile import card_is_official, open_checkpoint
+        from cmacf_viz.models.checkpoints import CheckpointError, load_checkpoint
         from cmacf_viz.models.registry import create_model, list_models
 
         if name not in list_models():
             raise PredictorError(f"unknown model {name!r}; registered: {', '.join(list_models())}")
         if init not in (None, "random"):
             raise ValueError(f"unknown init {init!r}; only 'random' is supported")
+        kw = dict(device=device, precision=precision, decode=decode, preprocess=preprocess,
+                  threads=threads, label=label)
         stem: Path | None = None
         if checkpoint is not None:
-            stem = checkpoint_stem(checkpoint)
-            if not _weights(stem).is_file():
-                raise PredictorError(f"{_weights(stem)}: checkpoint not found")
-        elif init is None:
+            try:
+                opened = open_checkpoint(checkpoint, name, trust_pickle=trust_pickle)
+            except CheckpointError as e:  # names the file; subclasses say not found / wrong net / pickle
+                raise PredictorError(str(e)) from e
+            official = opened.upstream or card_is_official(opened.card)
+            kind = "official" if official else ("shipped" if _in_model_dir(opened.path) else "file")
+            return cls(opened.model, opened.card, checkpoint=opened.path, kind=kind, **kw)
+        if init is None:
             stem = shipped_checkpoint(name)
             if stem is None:
                 raise PredictorError(
@@ -114,16 +163,15 @@ class Predictor:
         if stem is None:
             model = create_model(name)
             card = cards.random_init_card(name, model)
-            return cls(model, card, device=device, precision=precision, decode=decode,
-                       preprocess=preprocess, threads=threads)
+            return cls(model, card, kind="untrained", **kw)
         try:
             model, card = load_checkpoint(stem)
         except ValueError as e:  # CheckpointError names the file
             raise PredictorError(str(e)) from e
         if cards.card_name(card) != name:
             raise PredictorError(f"{stem}: checkpoint holds model {cards.card_name(card)!r}, not {name!r}")
-        return cls(model, card, device=device, precision=precision, decode=decode,
-                   checkpoint=_weights(stem), preprocess=preprocess, threads=threads)
+        return cls(model, card, checkpoint=_weights(stem),
+                   kind="official" if card_is_official(card) else "shipped", **kw)
 
     # -- running ----------------------------------------------------------------------------
     def forward(self, x: npt.NDArray[np.float32] | torch.Tensor) -> npt.NDArray[np.float32]:
@@ -172,7 +220,7 @@ class Predictor:
         maps = {"quality": np.asarray(dmaps["quality"], dtype=np.float32),
                 "angle": np.asarray(dmaps["angle"], dtype=np.float32),
                 "width": np.asarray(dmaps["width"], dtype=np.float32) * scale}
-        return Prediction(self.name, sample_id, grasps, np.asarray(scores, dtype=np.float64),
+        return Prediction(self.label, sample_id, grasps, np.asarray(scores, dtype=np.float64),
                           maps, win, {}, self.checkpoint)
 
     def iter_predict(self, samples: Sequence[Sample], top_k: int = 5,
@@ -181,5 +229,5 @@ class Predictor:
             yield from self.predict_batch(samples[i:i + batch_size], top_k)
 
     def __repr__(self) -> str:
-        return (f"Predictor({self.name!r}, checkpoint={self.checkpoint!r}, device={str(self.device)!r}, "
+        return (f"Predictor({self.name!r}, label={self.label!r}, kind={self.kind!r}, checkpoint={self.checkpoint!r}, device={str(self.device)!r}, "
                 f"precision={self.precision!r}, size={self.preprocess.size}, policy={self.preprocess.policy!r})")
