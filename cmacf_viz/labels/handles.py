@@ -143,3 +143,19 @@ def fields_changed(before: npt.ArrayLike, after: npt.ArrayLike) -> dict[str, flo
     names = ("x", "y", "angle", "opening", "jaw")
     b, a = _g(before), _g(after)
     return {n: float(a[k]) for k, n in enumerate(names) if not (a[k] == b[k])}
+
+
+def group_op(indices: npt.ArrayLike, before: npt.ArrayLike, after: npt.ArrayLike) -> dict | None:
+    """The ``set_group`` op that turns a jaw group's outline ``before`` into ``after``.
+
+    The outline is the group's shared centre, angle and opening with its largest jaw; a
+    changed jaw becomes ``jaw_scale`` (every jaw of the group scales, their ratios stay). None
+    when nothing changed."""
+    fields = fields_changed(before, after)
+    op: dict = {"kind": "set_group", "indices": [int(i) for i in np.asarray(indices).reshape(-1)]}
+    jaw = fields.pop("jaw", None)
+    if fields:
+        op["fields"] = fields
+    if jaw is not None:
+        op["jaw_scale"] = float(jaw) / float(_g(before)[4])
+    return op if ("fields" in op or "jaw_scale" in op) else None

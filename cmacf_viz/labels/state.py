@@ -174,6 +174,57 @@ def op_duplicate(state: SampleState, index: int, offset: tuple[float, float] = (
     return op_add(state, g, source=f"dup:{i}")
 
 
+def _indices(state: SampleState, indices: Any) -> list[int]:
+    """The distinct rows a group op names (a jaw group: see :mod:`cmacf_viz.core.jawgroups`)."""
+    if isinstance(indices, str | bytes) or not hasattr(indices, "__iter__"):
+        raise EditRejected(f"a group op needs a list of row indices, got {indices!r}")
+    out = [_index(state, i) for i in indices]
+    if not out:
+        raise EditRejected("a group op needs at least one row")
+    if len(set(out)) != len(out):
+        raise EditRejected(f"row indices repeat: {out}")
+    return out
+
+
+def op_set_group(state: SampleState, indices: Any, fields: dict[str, float],
+                 jaw_scale: float | None = None) -> SampleState:
+    """Move, turn or resize a jaw group: set the shared ``x, y, angle, opening`` fields of every
+    row in ``indices`` and multiply each row's jaw by ``jaw_scale`` (their ratios stay).
+
+    One op, so one journal record, one write and one undo step for the whole group."""
+    rows_i = _indices(state, indices)
+    fields = dict(fields or {})
+    if "jaw" in fields:
+        raise EditRejected("a group keeps one jaw per row: use jaw_scale, or set one row")
+    unknown = set(fields) - set(GRASP_FIELDS)
+    if unknown:
+        raise EditRejected(f"unknown grasp fields {sorted(unknown)}; known: {GRASP_FIELDS}")
+    if not fields and jaw_scale is None:
+        raise EditRejected("set_group needs fields or jaw_scale")
+    try:
+        vals = {k: float(v) for k, v in fields.items()}
+        scale = None if jaw_scale is None else float(jaw_scale)
+    except (TypeError, ValueError) as exc:
+        raise EditRejected(f"set_group values must be numbers: {exc}") from exc
+    if scale is not None and not (math.isfinite(scale) and scale > 0):
+        raise EditRejected(f"jaw_scale must be a positive number, got {jaw_scale!r}")
+    rows = list(state.rows)
+    for i in rows_i:
+        g = list(rows[i].grasp)
+        for k, v in vals.items():
+            g[GRASP_FIELDS.index(k)] = v
+        if scale is not None:
+            g[4] = g[4] * scale
+        rows[i] = replace(rows[i], grasp=check_grasp(g))
+    return replace(state, rows=tuple(rows))
+
+
+def op_delete_group(state: SampleState, indices: Any) -> SampleState:
+    """Delete every row of a jaw group in one op."""
+    drop = set(_indices(state, indices))
+    return replace(state, rows=tuple(r for k, r in enumerate(state.rows) if k not in drop))
+
+
 def op_review(state: SampleState, reviewed: bool | None = None, flagged: bool | None = None,
               comment: str | None = None) -> SampleState:
     if comment is not None and not isinstance(comment, str):
@@ -207,6 +258,10 @@ def apply_op(state: SampleState, op: dict[str, Any]) -> SampleState:
             return op_add(state, op["grasp"], src)
         if kind == "delete":
             return op_delete(state, op["index"])
+        if kind == "set_group":
+            return op_set_group(state, op["indices"], dict(op.get("fields") or {}), op.get("jaw_scale"))
+        if kind == "delete_group":
+            return op_delete_group(state, op["indices"])
         if kind == "duplicate":
             return op_duplicate(state, op["index"], tuple(op.get("offset", (5.0, 5.0))))  # type: ignore[arg-type]
         if kind == "review":
