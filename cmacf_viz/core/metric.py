@@ -37,6 +37,33 @@ import numpy.typing as npt
 from cmacf_viz.core.iou import Mode, RectSet, Rule, pair_ious
 
 Reason = Literal["ok", "no_gt", "no_prediction", "angle", "iou"]
+
+#: The one vocabulary of verdicts: what the app (metrics table, panels, clicks, triage), ``eval``
+#: and the recordings call each reason code. ``background`` is the triage's refinement of
+#: ``iou`` (:mod:`cmacf_viz.labels.triage`); the texts of the failure reasons are also the names
+#: of the triage's built-in views, so a view and the rows it lists use the same words.
+REASON_TEXT: dict[str, str] = {
+    "ok": "pass",
+    "iou": "IoU too low",
+    "angle": "angle off",
+    "no_prediction": "no prediction",
+    "no_gt": "no GT",
+    "background": "background false positive",
+}
+#: One sentence per reason, for the legend and ``--help``-style explanations.
+REASON_HELP: dict[str, str] = {
+    "ok": "some GT rectangle has IoU above the threshold and an angle within 30°",
+    "iou": "no GT rectangle within 30° in angle overlaps by more than the threshold",
+    "angle": "a GT rectangle overlaps by more than the threshold, but its angle differs by more than 30°",
+    "no_prediction": "the model gave no valid grasp",
+    "no_gt": "the image has no valid GT rectangle",
+    "background": "IoU too low, and the top prediction lies off every object",
+}
+
+
+def reason_text(code: str) -> str:
+    """The human text of a reason code (an unknown code is shown as it is)."""
+    return REASON_TEXT.get(str(code), str(code))
 DEFAULT_THRESHOLDS: tuple[float, ...] = (0.25, 0.30, 0.35, 0.40)
 ANGLE_THRESHOLD = np.pi / 6
 

@@ -23,6 +23,7 @@ import numpy as np
 import numpy.typing as npt
 
 from cmacf_viz.core.grasp import as_grasp_array, grasps_to_corners
+from cmacf_viz.core.metric import REASON_TEXT
 from cmacf_viz.labels.atomic import atomic_write_text
 
 PRIMARY_THRESHOLD = 0.25
@@ -333,10 +334,11 @@ BUILTIN_VIEWS = (
     View("worst first", sort="worst", failures_only=True),
     View("models disagree", sort="disagreement", disagreement_only=True),
     View("label suspects", sort="worst", suspects=("confident-miss", "gt-unreached", "lint")),
-    View("angle off", sort="angle_error", reasons=("angle",)),
-    View("no prediction", sort="worst", reasons=("no_prediction",)),
-    View("IoU too low", sort="worst", reasons=("iou",)),
-    View("background false positive", sort="score", reasons=("background",)),
+    # Named with the reasons' own words (core.metric.REASON_TEXT), as the viewer and eval say them.
+    View(REASON_TEXT["angle"], sort="angle_error", reasons=("angle",)),
+    View(REASON_TEXT["no_prediction"], sort="worst", reasons=("no_prediction",)),
+    View(REASON_TEXT["iou"], sort="worst", reasons=("iou",)),
+    View(REASON_TEXT["background"], sort="score", reasons=("background",)),
 )
 
 
