@@ -57,11 +57,8 @@ HASH_LEN = 16
 def ids_hash(ids: Iterable[str]) -> str:
     """Hash of a dataset's sample ids *in order*: results whose ``ids_hash`` differs from the
     open dataset's were computed on other data (or another ordering) and are stale."""
-    h = hashlib.sha256()
-    for i in ids:
-        h.update(str(i).encode("utf-8"))
-        h.update(b"\n")
-    return h.hexdigest()[:HASH_LEN]
+    # the same value as the data manifest's ``ids_sha256`` (pipeline/splitting.py)
+    return hashlib.sha256("\n".join(str(i) for i in ids).encode("utf-8")).hexdigest()[:HASH_LEN]
 
 
 def file_hash(path: str | Path) -> str:
