@@ -51,6 +51,9 @@ def register(app: typer.Typer) -> None:
         else:
             acc = "  ".join(f"@{k}: {v * 100:.1f}%" for k, v in summary["accuracy"].items())
             typer.echo(f"{summary['model']} on {summary['samples']} samples ({iou_mode}, top-{top_n}): {acc}")
+            why = ", ".join(f"{k} {v}" for k, v in summary.get("failure_reasons_text", {}).items())
+            if why:
+                typer.echo(f"failures @{next(iter(summary['accuracy']))}: {why}")
             typer.echo(f"-> {out / 'summary.json'}, {out / 'per_sample.csv'}")
 
     @app.command("eval-plot")

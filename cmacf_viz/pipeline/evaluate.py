@@ -17,7 +17,7 @@ import numpy as np
 import numpy.typing as npt
 
 from cmacf_viz.core.grasp import as_grasp_array
-from cmacf_viz.core.metric import evaluate_batch
+from cmacf_viz.core.metric import evaluate_batch, reason_text
 from cmacf_viz.core.prediction import Prediction
 from cmacf_viz.data.sample import DataError
 
@@ -114,6 +114,8 @@ class EvalResult:
                 "latency_ms": self.latency_ms(), **self.extra}
 
 
+                # the same words as the viewer and the triage (codes kept above for scripts)
+                "failure_reasons_text": {reason_text(k): v for k, v in self.reasons(self.thresholds[0]).items()},
 def evaluate_predictions(predictions: Sequence[Prediction | tuple[npt.ArrayLike, npt.ArrayLike]],
                          ground_truth: Sequence[npt.ArrayLike], *, ids: Sequence[str] | None = None,
                          indices: Sequence[int] | None = None, iou_mode: str = "raster",

@@ -123,6 +123,11 @@ def summary_accuracy(name: str, threshold: float) -> str:
 
 def image_entities(models: list[str]) -> list[str]:
     """Every entity that lives in the ``image`` frame (2D, original pixels)."""
+def model_reason(name: str) -> str:
+    """The verdict's reason per sample, as a text log in the app's words (``IoU too low``...)."""
+    return f"{model_metrics(name)}/reason"
+
+
     out = [RGB, GT_GRASPS, GT_NEGATIVES]
     out += [model_grasps(m) for m in models]
     return out

@@ -26,6 +26,7 @@ import rerun as rr
 
 from cmacf_viz.core.camera import Intrinsics, deproject
 from cmacf_viz.core.grasp import grasps_to_corners, valid_mask
+from cmacf_viz.core.metric import reason_text
 from cmacf_viz.core.prediction import Prediction
 from cmacf_viz.data.sample import Sample
 from cmacf_viz.record import blueprint
@@ -243,6 +244,10 @@ class SessionRecorder:
                      static=True)
 
     # -- summary ----------------------------------------------------------------------------
+        code = getattr(verdict, "reason", None)
+        if code is not None:  # the first threshold's reason, in the viewer's and eval's words
+            self.rec.log(L.model_reason(m), rr.TextLog(f"{reason_text(code)} ({code})",
+                                                       level="INFO" if code == "ok" else "WARN"))
     def accuracy(self, model: str) -> list[float]:
         """Accuracy per threshold over the distinct samples judged so far (NaN before any);
         a sample seen twice (e.g. after a label edit) counts with its latest verdict."""

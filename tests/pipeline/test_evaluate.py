@@ -48,6 +48,10 @@ def test_known_predictions_give_known_accuracy(mode: str) -> None:
     assert res.rows[1].best_iou == pytest.approx(1 / 3)
     assert res.rows[2].angle_error_deg == pytest.approx(45.0)
     assert res.rows[1].width_error_px == pytest.approx(0.0)
+    # the summary keeps the codes and says them in the viewer's words
+    s = res.summary()
+    assert s["failure_reasons"] == {"angle": 1, "no_prediction": 1, "iou": 1}
+    assert s["failure_reasons_text"] == {"angle off": 1, "no prediction": 1, "IoU too low": 1}
     # top-2 rescues the last image
     res2 = evaluate_predictions(preds, gts, iou_mode=mode, top_n=2)
     assert res2.accuracy_dict()["0.25"] == pytest.approx(3 / 5)

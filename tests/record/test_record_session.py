@@ -81,6 +81,18 @@ def test_scalars_equal_the_metric(tmp_path, sample_factory, prediction_factory):
     assert "acc@0.25" in table and all(m in table for m in MODELS)
 
 
+def test_reasons_are_recorded_in_the_apps_words(tmp_path, sample_factory, prediction_factory):
+    from cmacf_viz.core.metric import REASON_TEXT
+
+    path, _, _, verd = _record(tmp_path, sample_factory, prediction_factory)
+    _, tables = read_rrd(path)
+    for m in MODELS:
+        texts = rows_by_sample(tables[L.model_reason(m)], "TextLog:text")
+        for i, v in enumerate(verd):
+            assert texts[10 + i] == [f"{REASON_TEXT[v[m].reason]} ({v[m].reason})"]
+    assert {v["ggcnn"].reason for v in verd} != {"ok"}  # the fixture has failures to word
+
+
 def test_maps_are_placed_through_the_window(tmp_path, sample_factory, prediction_factory):
     path, samples, preds, _ = _record(tmp_path, sample_factory, prediction_factory, n=1, verdicts=False)
     _, tables = read_rrd(path)
