@@ -30,11 +30,16 @@ def _journal_for(path: Path, journal: Path | None, overlay: Path | None) -> Path
 @labels_app.command("lint")
 def lint(path: Annotated[Path, typer.Argument(exists=True, help="dataset directory or one label file")],
          as_json: Annotated[bool, typer.Option("--json", help="print a JSON list of {file, line, kind, message}")] = False) -> None:
-    """Find NaN corners, zero-area, non-rectangular, out-of-image, duplicate and implausible
-    rectangles. Exits 0 even when there are findings (they are data, not errors)."""
-    from cmacf_viz.labels.lint import lint_path
+    """Find lines that do not parse, NaN corners, zero-area, non-rectangular, out-of-image,
+    duplicate and implausible rectangles: every finding of every file. Exits 0 even when there
+    are findings (they are data, not errors); 2 when PATH holds no label files."""
+    from cmacf_viz.labels.lint import NoLabelFiles, lint_path
 
-    findings = lint_path(path)
+    try:
+        findings = lint_path(path)
+    except NoLabelFiles as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(2) from None
     if as_json:
         typer.echo(json.dumps([f.as_dict() for f in findings], indent=1))
         return

@@ -17,12 +17,23 @@ Written numbers (only for touched or new entries):
 * Frames: ``x y angle_deg opening jaw`` after the header line :data:`FRAMES_HEADER`; angle in
   degrees in our convention (counter-clockwise on screen), 4 decimals; the others 3 decimals;
   trailing zeros trimmed.
+
+A malformed line does not make the file unreadable: it becomes an *unparsable entry* (``error``
+set, grasp NaN, valid False) that keeps its raw lines and its place, and is listed in
+:attr:`LabelFile.findings`. An untouched unparsable entry is written back byte for byte; replacing
+it (a fix) writes a well-formed line in its place, so the indices of the other entries never
+move. Cornell rectangles are positional (4 non-blank lines each): a bad line spoils the
+rectangle it is in, not the ones after it. Bytes that are not UTF-8 are carried through
+``surrogateescape`` (see :func:`decode_text`) so they too survive a save. Only whole-file
+problems still raise :class:`LabelParseError`: unreadable, binary (NUL bytes), empty where not
+allowed, a frames file without its header.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import re
 import tempfile
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
@@ -63,6 +74,27 @@ class LabelEntry:
     valid: bool
     lines: tuple[str, ...]
     corners: FloatArray | None = None
+    error: str | None = None  # set for an unparsable entry: what is wrong
+    error_line: int | None = None  # the 1-based line the error is on
+
+    @property
+    def text(self) -> str:
+        """The entry's raw lines without their terminators, joined by ``\\n``."""
+        return "\n".join(_content(ln) for ln in self.lines)
+
+
+@dataclass(frozen=True, slots=True)
+class LineFinding:
+    """A line that did not parse: ``path:line: message``; ``entry`` is the index it holds."""
+
+    path: Path
+    line: int
+    message: str
+    entry: int
+    text: str
+
+    def __str__(self) -> str:
+        return f"{self.path}:{self.line}: {self.message}"
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,11 +129,7 @@ class LabelFile:
             raise LabelParseError(p, f"cannot read label file: {exc.strerror or exc}") from None
         if b"\x00" in data:
             raise LabelParseError(p, "binary data (NUL bytes) in a label file", _line_of(data, b"\x00"))
-        try:
-            text = data.decode("utf-8")
-        except UnicodeDecodeError as exc:
-            raise LabelParseError(p, "not UTF-8 text", data[: exc.start].count(b"\n") + 1) from None
-        return cls.parse(text, p, fmt, allow_empty=allow_empty)
+        return cls.parse(decode_text(data), p, fmt, allow_empty=allow_empty)
 
     @classmethod
     def parse(cls, text: str, path: str | Path, fmt: str, *, allow_empty: bool = False) -> LabelFile:
@@ -154,6 +182,12 @@ class LabelFile:
         return np.stack([e.grasp for e in ents]).astype(np.float64)
 
     @property
+    def findings(self) -> list[LineFinding]:
+        """Every unparsable entry, in file order (a file that reads cleanly has none)."""
+        return [LineFinding(self.path, e.error_line or e.first_line, e.error, e.index, e.text)
+                for e in self.entries if e.error is not None]
+
+    @property
     def n_valid(self) -> int:
         return sum(e.valid for e in self.entries)
 
@@ -165,6 +199,10 @@ class LabelFile:
         """The file's text; exactly the original when nothing was changed."""
         return "".join(line for c in self.chunks for line in c.lines)
 
+    def to_bytes(self) -> bytes:
+        """:meth:`render` as the file's bytes (non-UTF-8 bytes of the original restored)."""
+        return encode_text(self.render())
+
     def write(self, path: str | Path | None = None) -> Path:
         """Write :meth:`render` to ``path`` (default: where it was read) atomically."""
         target = Path(path) if path is not None else self.path
@@ -172,7 +210,7 @@ class LabelFile:
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
         try:
             with os.fdopen(fd, "wb") as fh:
-                fh.write(self.render().encode("utf-8"))
+                fh.write(self.to_bytes())
             os.replace(tmp, target)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
@@ -221,7 +259,7 @@ class LabelFile:
                 if e.valid and np.array_equal(g, e.grasp):
                     out.append(list(chunk.lines))
                 else:
-                    out.append(_restyle(self._format_lines(g), chunk.lines, None))
+                    out.append(_restyle(self._format_lines(g), chunk.lines, None, self.newline))
             else:
                 out.append(list(chunk.lines))
             is_entry.append(True)
@@ -268,6 +306,46 @@ def _looks_jacquard(name: str) -> bool:
     return len(parts) >= 3 and parts[0].isdigit() and all(c in "0123456789abcdef" for c in parts[1])
 
 
+def decode_text(data: bytes) -> str:
+    """Label bytes as text; bytes that are not UTF-8 become lone surrogates, so the line they are
+    on is reported (not the whole file) and :func:`encode_text` gives the same bytes back."""
+    return data.decode("utf-8", "surrogateescape")
+
+
+def encode_text(text: str) -> bytes:
+    """The inverse of :func:`decode_text`."""
+    return text.encode("utf-8", "surrogateescape")
+
+
+def parse_entry_text(fmt: str, text: str, path: str | Path = "<input>") -> FloatArray:
+    """One entry typed by a person (a Jacquard or frames line, or Cornell's 4 lines ``x y``;
+    Cornell lines may also be separated by ``;`` or ``|``) as a ``(5,)`` grasp in our convention.
+    Raises :class:`LabelParseError` (line numbers relative to ``text``) when it is not one
+    finite, positive-size entry: what a fix in the editor must be."""
+    p = Path(path)
+    if fmt == "cornell":
+        parts = [s.strip() for s in re.split(r"[\n;|]", text) if s.strip()]
+        if len(parts) != 4:
+            raise LabelParseError(p, f"a Cornell rectangle is 4 corner lines 'x y', got {len(parts)}", 1)
+        corners = np.asarray([_numbers(p, k + 1, s.split(), 2, "x y") for k, s in enumerate(parts)])
+        g = corners_to_grasps(corners[None])[0]
+    elif fmt in ("jacquard", "frames"):
+        body = text.strip()
+        if not body or "\n" in body:
+            raise LabelParseError(p, "type exactly one line", 1)
+        if fmt == "jacquard":
+            vals = _numbers(p, 1, [f.strip() for f in body.split(";")], 5, "x;y;theta;opening;jaw")
+            g = jacquard_to_grasps(np.asarray(vals)[None])[0]
+        else:
+            x, y, deg, opening, jaw = _numbers(p, 1, body.split(), 5, "x y angle_deg opening jaw")
+            g = np.array([x, y, wrap_angle(math.radians(deg)) if math.isfinite(deg) else deg, opening, jaw])
+    else:
+        raise ValueError(f"unknown label format {fmt!r}; expected one of {FORMATS}")
+    if not (np.all(np.isfinite(g)) and bool(valid_mask(g[None])[0])):
+        raise LabelParseError(p, "not a valid grasp (non-finite values or zero size)", 1)
+    return np.asarray(g, dtype=np.float64)
+
+
 def split_lines(text: str) -> list[str]:
     """Split on ``\\n`` only, keeping terminators (``str.splitlines`` also splits on form feeds
     and other characters, which would not round-trip)."""
@@ -308,9 +386,12 @@ def _set_last(out: list[list[str]], pos: int, fn: Callable[[str], str]) -> None:
             return
 
 
-def _restyle(bodies: list[str], template: tuple[str, ...] | None, newline: str | None) -> list[str]:
+def _restyle(bodies: list[str], template: tuple[str, ...] | None, newline: str | None,
+             fallback: str = "\n") -> list[str]:
     """Give new line bodies the leading/trailing whitespace of ``template``'s lines, and its
-    terminators too when ``newline`` is None (a replacement in place)."""
+    terminators too when ``newline`` is None (a replacement in place). A replacement with more
+    lines than it replaces (a fixed incomplete Cornell rectangle) ends its extra lines with
+    ``fallback`` and its last line as the template's last line ended."""
     out = []
     for k, body in enumerate(bodies):
         if template and k < len(template):
@@ -318,7 +399,12 @@ def _restyle(bodies: list[str], template: tuple[str, ...] | None, newline: str |
             lead = content[: len(content) - len(content.lstrip())]
             trail = content[len(content.rstrip()):]
             end = _terminator(template[k]) if newline is None else newline
+            if newline is None and k < len(bodies) - 1 and not end:
+                end = fallback  # more lines follow inside this entry
             out.append(lead + body + trail + end)
+        elif newline is None and template:
+            end = _terminator(template[-1]) if k == len(bodies) - 1 else (_terminator(template[-1]) or fallback)
+            out.append(body + end)
         else:
             out.append(body + (newline or "\n"))
     return out
@@ -377,33 +463,71 @@ def _entry(path: Path, index: int, grasp: FloatArray, first: int, lines: list[st
     return _Chunk(tuple(lines), entry)
 
 
+def _bad_entry(path: Path, index: int, first: int, lines: list[str], error_line: int, message: str,
+               warnings: list[str]) -> _Chunk:
+    """An entry that does not parse: kept verbatim as an invalid (NaN) entry, reported."""
+    warnings.append(bad_line_warning(path, error_line, message, index))
+    entry = LabelEntry(index, np.full(5, np.nan), first, len(lines), False, tuple(lines), None, message, error_line)
+    return _Chunk(tuple(lines), entry)
+
+
+BAD_LINE_MARK = "; kept as it is (invalid entry "
+
+
+def bad_line_warning(path: Path, line: int, message: str, index: int) -> str:
+    """The warning a sample carries for an unparsable line (the viewer's status shows it)."""
+    return f"{path}:{line}: {message}{BAD_LINE_MARK}{index})"
+
+
+def _not_utf8(path: Path, line_no: int, body: str) -> None:
+    if any("\udc80" <= ch <= "\udcff" for ch in body):
+        raise LabelParseError(path, "not UTF-8 text", line_no)
+
+
 # -- the three parsers -----------------------------------------------------------------------
 def _parse_cornell(path: Path, raw: list[str], warnings: list[str]) -> list[_Chunk]:
     chunks: list[_Chunk] = []
     group: list[str] = []
     points: list[list[float]] = []
+    error: LabelParseError | None = None
     first = n = 0
+
+    def incomplete(why: str) -> None:
+        nonlocal n
+        msg = f"incomplete rectangle: {len(group)} of 4 corner lines{why} (a rectangle is 4 lines 'x y')"
+        if error is not None:
+            msg = f"{error.message}; {msg}"
+        chunks.append(_bad_entry(path, n, first, group, error.line if error else first, msg, warnings))
+        n += 1
+
     for no, line in enumerate(raw, start=1):
         body = _content(line).strip()
         if not body:
             if group:
-                raise LabelParseError(path, f"blank line inside the rectangle that starts at line {first}", no)
+                incomplete(f" before the blank line {no}")
+                group, points, error = [], [], None
             chunks.append(_Chunk((line,)))
             continue
         if not group:
             first = no
-        points.append(_numbers(path, no, body.split(), 2, "x y"))
         group.append(line)
+        try:
+            _not_utf8(path, no, body)
+            points.append(_numbers(path, no, body.split(), 2, "x y"))
+        except LabelParseError as exc:
+            error = error or exc
         if len(group) == 4:
-            corners = np.asarray(points, dtype=np.float64)
-            grasp = corners_to_grasps(corners[None])[0]
-            chunks.append(_entry(path, n, grasp, first, group, warnings, corners))
+            if error is not None:
+                chunks.append(_bad_entry(path, n, first, group, error.line or first,
+                                         f"{error.message} (in the rectangle of lines {first}-{no})", warnings))
+            else:
+                corners = np.asarray(points, dtype=np.float64)
+                grasp = corners_to_grasps(corners[None])[0]
+                chunks.append(_entry(path, n, grasp, first, group, warnings, corners))
             n += 1
-            group, points = [], []
+            group, points, error = [], [], None
     if group:
-        raise LabelParseError(
-            path, f"incomplete rectangle: {len(group)} of 4 corner lines (a rectangle is 4 lines 'x y')", first
-        )
+        incomplete(" at the end of the file")
     return chunks
 
 
@@ -415,9 +539,14 @@ def _parse_jacquard(path: Path, raw: list[str], warnings: list[str]) -> list[_Ch
         if not body:
             chunks.append(_Chunk((line,)))
             continue
-        vals = _numbers(path, no, [f.strip() for f in body.split(";")], 5, "x;y;theta;opening;jaw")
-        grasp = jacquard_to_grasps(np.asarray(vals)[None])[0]
-        chunks.append(_entry(path, n, grasp, no, [line], warnings))
+        try:
+            _not_utf8(path, no, body)
+            vals = _numbers(path, no, [f.strip() for f in body.split(";")], 5, "x;y;theta;opening;jaw")
+        except LabelParseError as exc:
+            chunks.append(_bad_entry(path, n, no, [line], no, exc.message, warnings))
+        else:
+            grasp = jacquard_to_grasps(np.asarray(vals)[None])[0]
+            chunks.append(_entry(path, n, grasp, no, [line], warnings))
         n += 1
     return chunks
 
@@ -440,9 +569,14 @@ def _parse_frames(path: Path, raw: list[str], warnings: list[str]) -> list[_Chun
         if body.startswith("#"):
             chunks.append(_Chunk((line,)))
             continue
-        x, y, deg, opening, jaw = _numbers(path, no, body.split(), 5, "x y angle_deg opening jaw")
-        grasp = np.array([x, y, wrap_angle(math.radians(deg)) if math.isfinite(deg) else deg, opening, jaw])
-        chunks.append(_entry(path, n, grasp, no, [line], warnings))
+        try:
+            _not_utf8(path, no, body)
+            x, y, deg, opening, jaw = _numbers(path, no, body.split(), 5, "x y angle_deg opening jaw")
+        except LabelParseError as exc:
+            chunks.append(_bad_entry(path, n, no, [line], no, exc.message, warnings))
+        else:
+            grasp = np.array([x, y, wrap_angle(math.radians(deg)) if math.isfinite(deg) else deg, opening, jaw])
+            chunks.append(_entry(path, n, grasp, no, [line], warnings))
         n += 1
     if not seen_header:
         raise LabelParseError(path, f"empty label file (expected the header {FRAMES_HEADER!r})", 1 if raw else None)

@@ -14,7 +14,7 @@ import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from cmacf_viz.data.labelfile import LabelFile
+from cmacf_viz.data.labelfile import LabelFile, decode_text, encode_text
 from cmacf_viz.data.sample import DataError
 from cmacf_viz.labels.atomic import atomic_write_bytes, atomic_write_text
 from cmacf_viz.labels.diff import final_records
@@ -56,12 +56,12 @@ def apply_journal(journal: Path, copy: Path, *, force: bool = False) -> ApplyRep
             rep.refused.append(rel)
             continue
         try:
-            base = (LabelFile.parse(data.decode("utf-8"), target, first.format, allow_empty=True)
+            base = (LabelFile.parse(decode_text(data), target, first.format, allow_empty=True)
                     if data else LabelFile.empty(target, first.format))
         except (DataError, UnicodeDecodeError) as exc:
             raise ApplyError(target, f"cannot read the file the journal applies to: {exc}") from exc
         text = render(base, SampleState.from_grasps(base.grasps()), after)
-        atomic_write_bytes(target, text.encode("utf-8"))
+        atomic_write_bytes(target, encode_text(text))
         rep.written.append(rel)
     if rep.refused and not force:
         raise ApplyError(copy, "these files differ from the ones the journal was made on (use --force "

@@ -1,6 +1,7 @@
 """Label linter: the mistakes hand-made grasp labels contain, each reported with file:line.
 
-Kinds: ``parse-error`` (the file does not read), ``nan`` (non-finite corners or values),
+Kinds: ``parse-error`` (a line that does not parse, one finding per line, or a file that does
+not read at all), ``nan`` (non-finite corners or values),
 ``zero-area``, ``non-rectangular`` (Cornell corners that do not form a rectangle),
 ``out-of-image``, ``duplicate``, ``implausible-size``. Findings are plain dicts
 ``{file, line, kind, message}`` (the ``labels lint --json`` contract).
@@ -188,15 +189,28 @@ def lint_file(path: Path, fmt: str | None = None, image_size: tuple[int, int] | 
         image_size = png_size(img) if img is not None else None
     ents = lf.entries
     corners = [e.corners for e in ents] if lf.format == "cornell" else None
-    probs = lint_grasps(lf.grasps(), image_size, corners)
-    return [Finding(name, ents[p.index].first_line, p.kind, p.message) for p in probs]
+    out = [(f.entry, Finding(name, f.line, "parse-error", f.message)) for f in lf.findings]
+    bad = {k for k, _ in out}  # an unparsable entry is NaN: report it once, as what it is
+    out += [(p.index, Finding(name, ents[p.index].first_line, p.kind, p.message))
+            for p in lint_grasps(lf.grasps(), image_size, corners) if p.index not in bad]
+    out.sort(key=lambda t: (t[1].line or 0, t[0]))
+    return [f for _, f in out]
+
+
+class NoLabelFiles(DataError):
+    """A directory without a single label file (a wrong path, not a clean dataset)."""
 
 
 def lint_path(path: Path) -> list[Finding]:
-    """Lint a label file or every label file under a dataset directory."""
+    """Lint a label file or every label file under a dataset directory (every finding of every
+    file). Raises :class:`NoLabelFiles` for a directory that holds none."""
     path = Path(path)
     root = path if path.is_dir() else path.parent
+    files = find_label_files(path)
+    if not files:
+        raise NoLabelFiles(path, "no label files found (Cornell pcd*cpos.txt, Jacquard *_grasps.txt "
+                                 "or frames *.txt with the cmacf-viz header)")
     out: list[Finding] = []
-    for p, fmt in find_label_files(path):
+    for p, fmt in files:
         out.extend(lint_file(p, fmt, display=p.relative_to(root).as_posix() if path.is_dir() else str(p)))
     return out

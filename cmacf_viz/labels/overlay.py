@@ -12,6 +12,7 @@ import numpy.typing as npt
 
 from cmacf_viz.core.grasp import as_grasp_array
 from cmacf_viz.core.maps import encode_maps
+from cmacf_viz.data.labelfile import BAD_LINE_MARK, bad_line_warning
 from cmacf_viz.data.sample import Dataset, Sample
 from cmacf_viz.labels.store import LabelStore
 
@@ -57,7 +58,12 @@ def with_store_labels(sample: Sample, store: LabelStore) -> Sample:
     meta["labels_version"] = snap.version
     meta["review"] = {"reviewed": snap.state.reviewed, "flagged": snap.state.flagged,
                       "comment": snap.state.comment}
-    return replace(sample, grasps=snap.state.grasps(), meta=meta)
+    # Unparsable-line warnings as the store sees them now: a line fixed in the editor is no
+    # longer reported, though the file the sample was read from still has it (overlay mode).
+    lp = sample.sources.get("labels")
+    warnings = [w for w in sample.warnings if not (BAD_LINE_MARK in w and lp is not None and w.startswith(f"{lp}:"))]
+    warnings = [bad_line_warning(f.path, f.line, f.message, f.entry) for _, f in store.findings(sample.id)] + warnings
+    return replace(sample, grasps=snap.state.grasps(), meta=meta, warnings=warnings)
 
 
 def target_preview(grasps: npt.ArrayLike, image_shape: tuple[int, int], max_side: int = 256,

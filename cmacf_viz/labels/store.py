@@ -15,6 +15,10 @@ Order of one edit (:meth:`LabelStore.edit`):
 
 On open, the journal is replayed and every touched label file is re-rendered from the last
 acknowledged state, which repairs a crash between steps 5 and 6.
+
+A line of the base file that does not parse is an invalid (NaN) row of the state whose origin is
+its entry: while no edit touches that row, every render copies its raw bytes at its place; a fix
+(:meth:`LabelStore.fix_line`) is an ordinary journaled ``replace`` of that row.
 """
 
 from __future__ import annotations
@@ -32,8 +36,16 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from cmacf_viz.data.labelfile import FORMATS, LabelFile, guess_label_format
-from cmacf_viz.data.sample import DataError, Dataset
+from cmacf_viz.data.labelfile import (
+    FORMATS,
+    LabelFile,
+    LineFinding,
+    decode_text,
+    encode_text,
+    guess_label_format,
+    parse_entry_text,
+)
+from cmacf_viz.data.sample import DataError, Dataset, LabelParseError
 from cmacf_viz.labels.atomic import atomic_write_bytes, remove_stale_temps
 from cmacf_viz.labels.journal import Journal, JournalError, Record
 from cmacf_viz.labels.state import EditRejected, SampleState, apply_op, changes_against, same_grasp
@@ -220,7 +232,7 @@ class LabelStore:
         src = snap if snap.exists() else self.root / e.rel
         if src.exists():
             data = src.read_bytes()
-            lf = LabelFile.parse(data.decode("utf-8"), self.root / e.rel, e.fmt, allow_empty=True)
+            lf = LabelFile.parse(decode_text(data), self.root / e.rel, e.fmt, allow_empty=True)
         else:
             data = b""
             lf = LabelFile.empty(self.root / e.rel, e.fmt)
@@ -242,6 +254,33 @@ class LabelStore:
 
     def has_labels(self, sample: str) -> bool:
         return sample in self._entries
+
+    def findings(self, sample: str) -> list[tuple[int, LineFinding]]:
+        """The base file's unparsable lines that the current state still carries unfixed, as
+        ``(row index in the state, finding)``; a row that was fixed or deleted is gone."""
+        with self._lock:
+            e = self._entry(sample)
+            self._load_base(e)
+            assert e.base is not None and e.state is not None
+            bad = {f.entry: f for f in e.base.findings}
+            if not bad:
+                return []
+            return [(k, bad[r.origin]) for k, r in enumerate(e.state.rows)
+                    if r.origin in bad and not np.isfinite(r.grasp).all()]
+
+    def fix_line(self, sample: str, row: int, text: str, base_version: int, client: str = "local") -> Ack:
+        """Replace unparsable row ``row`` with the entry typed as ``text`` (one line in the
+        file's own format; Cornell: 4 lines ``x y``), journaled like any edit. Raises
+        :class:`EditRejected` when ``text`` is not one valid entry (nothing is written)."""
+        with self._lock:
+            e = self._entry(sample)
+            try:
+                g = parse_entry_text(e.fmt, text, self.root / e.rel)
+            except LabelParseError as exc:
+                raise EditRejected(f"not a valid {e.fmt} entry: {exc.message}") from None
+            line = next((f.line for k, f in self.findings(sample) if k == row), None)
+            op = {"kind": "replace", "index": row, "grasp": g.tolist(), "fix_line": line, "text": text}
+            return self.edit(sample, op, base_version, client)
 
     def touched(self) -> list[str]:
         with self._lock:
@@ -281,7 +320,7 @@ class LabelStore:
         rec = self.journal.append(
             client=client, sample=sample, file=e.rel, format=e.fmt, op=_jsonable(op),
             before=e.state.to_json(), after=new.to_json(), version=e.version + 1,
-            base_sha256=e.base_sha, extra={"file_sha256": sha256(text.encode("utf-8"))},
+            base_sha256=e.base_sha, extra={"file_sha256": sha256(encode_text(text))},
         )
         # Acknowledged from here on: the journal record is on disk.
         e.state, e.version, e.last_client = new, rec.version, client
@@ -296,11 +335,11 @@ class LabelStore:
         snap = self.base_dir / e.rel
         if not snap.exists():
             assert e.base is not None
-            atomic_write_bytes(snap, e.base.render().encode("utf-8"))
+            atomic_write_bytes(snap, e.base.to_bytes())
 
     def _write_file(self, e: _Entry, text: str) -> None:
         target = (self.root / e.rel) if self.overlay is None else (self.overlay / e.rel)
-        data = text.encode("utf-8")
+        data = encode_text(text)
         if target.exists() and target.read_bytes() == data:
             return
         atomic_write_bytes(target, data, backup=self.mode == "in-place")
@@ -334,7 +373,7 @@ class LabelStore:
             assert e.base is not None and e.base_state is not None and state is not None
             text = render(e.base, e.base_state, state)
             target = self.target_path(sid)
-            if not target.exists() or target.read_bytes() != text.encode("utf-8"):
+            if not target.exists() or target.read_bytes() != encode_text(text):
                 self._write_file(e, text)
                 rep.rewritten.append(e.rel)
         dirs = {self.target_path(s).parent for s in self.touched()}

@@ -135,7 +135,7 @@ def test_one_bad_scene_is_listed_and_the_other_loads(cornell_root: Path, breakag
 
         write_depth_tiff(path, np.ones((100, 100), np.float32))
     elif breakage == "garbage_labels":
-        path.write_text("12 13\nhello world\n")
+        path.write_bytes(b"12 13\nhello\x00world\n")  # binary; a bad line alone is a finding
     else:
         lines = path.read_text().splitlines()
         lines[20] = "1.0 2.0 nope 0 77"

@@ -64,7 +64,7 @@ def test_rewriting_a_real_scene_reproduces_its_files(jacquard_samples: Path, tmp
     assert np.array_equal(read_depth(out["perfect_depth"]), s.depth, equal_nan=True)
 
 
-@pytest.mark.parametrize("breakage", ["no_depth", "wrong_size", "corrupt_rgb", "garbage_grasps", "empty_grasps"])
+@pytest.mark.parametrize("breakage", ["no_depth", "wrong_size", "corrupt_rgb", "binary_grasps", "empty_grasps"])
 def test_bad_scene_is_listed_and_others_load(jacquard_samples: Path, tmp_path: Path, breakage: str) -> None:
     obj = sorted(p for p in jacquard_samples.iterdir() if p.is_dir())[0]
     root = tmp_path / "jq"
@@ -86,14 +86,16 @@ def test_bad_scene_is_listed_and_others_load(jacquard_samples: Path, tmp_path: P
         error = CorruptImageError
     else:
         target = Path(f"{prefix}_grasps.txt")
-        target.write_text("1;2;3;4;5\r\nnot;a;grasp\r\n" if breakage == "garbage_grasps" else "")
+        # A malformed line is a finding, not a bad scene (tests/data/test_bad_lines.py); a file
+        # that is not text at all, or empty, still is.
+        target.write_bytes(b"1;2;3;4;5\r\nnot\x00a;grasp\r\n" if breakage == "binary_grasps" else b"")
         error = LabelParseError
     ds = JacquardDataset(root)
     bad = ds.scan()
     assert [b.id for b in bad] == [f"1_{obj.name}"] and bad[0].path == target
     with pytest.raises(error, match=str(target.name)):
         ds.load(ds.ids.index(bad[0].id))
-    if breakage == "garbage_grasps":
+    if breakage == "binary_grasps":
         with pytest.raises(LabelParseError) as info:
             ds.load_labels(ds.ids.index(bad[0].id))
         assert info.value.line == 2

@@ -11,7 +11,7 @@ from datagen import grasps_fixture
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cmacf_viz.data.labelfile import FRAMES_HEADER, LabelFile, split_lines
+from cmacf_viz.data.labelfile import FRAMES_HEADER, LabelFile, parse_entry_text, split_lines
 from cmacf_viz.data.sample import LabelParseError, MissingFileError
 
 
@@ -169,34 +169,75 @@ def test_write_is_atomic_and_exact(tmp_path: Path) -> None:
     assert [p.name for p in tmp_path.iterdir()] == ["0_abc_grasps.txt"]
 
 
-# -- bad label files -------------------------------------------------------------------------------
+# -- bad label files ---------------------------------------------------------------------------------
 @pytest.mark.parametrize(
     ("fmt", "text", "line", "needle"),
     [
-        ("cornell", "1 2\n3 4\n5 6\n", 1, "incomplete rectangle"),
-        ("cornell", "1 2\n3 4\n5 6\n7 8\n9 10\n", 5, "incomplete rectangle"),
-        ("cornell", "1 2\n3 4 5\n5 6\n7 8\n", 2, "expected 2 fields"),
-        ("cornell", "1 2\nfoo bar\n5 6\n7 8\n", 2, "not a number"),
-        ("cornell", "1 2\n\n3 4\n5 6\n7 8\n", 2, "blank line inside"),
         ("cornell", "", None, "empty label file"),
         ("cornell", "\n \n", 1, "empty label file"),
-        ("jacquard", "1;2;3;4\r\n", 1, "expected 5 fields"),
-        ("jacquard", "1;2;3;4;5\r\n1;2;x;4;5\r\n", 2, "not a number"),
-        ("jacquard", "1 2 3 4 5\n", 1, "expected 5 fields"),
         ("jacquard", "", None, "empty label file"),
         ("frames", "", None, "empty label file"),
         ("frames", "1 2 3 4 5\n", 1, "missing header"),
-        ("frames", f"{FRAMES_HEADER}\n1 2 3 4\n", 2, "expected 5 fields"),
-        ("frames", f"{FRAMES_HEADER}\n1 2 3 4 five\n", 2, "not a number"),
     ],
 )
-def test_bad_label_text(fmt: str, text: str, line: int | None, needle: str, tmp_path: Path) -> None:
+def test_bad_label_file(fmt: str, text: str, line: int | None, needle: str, tmp_path: Path) -> None:
+    """What is wrong with the whole file still raises, naming file and line."""
     path = tmp_path / "bad.txt"
     with pytest.raises(LabelParseError) as info:
         LabelFile.parse(text, path, fmt)
     err = info.value
     assert err.path == path and err.line == line and needle in err.message
     assert str(err).startswith(f"{path}:{line}: " if line else f"{path}: ")
+
+
+@pytest.mark.parametrize(
+    ("fmt", "text", "expected", "good"),
+    [
+        ("cornell", "1 2\n3 4\n5 6\n", [(1, 0, "incomplete rectangle: 3 of 4")], 0),
+        ("cornell", "1 2\n3 4\n5 6\n7 8\n9 10\n", [(5, 1, "incomplete rectangle: 1 of 4")], 1),
+        ("cornell", "1 2\n3 4 5\n5 6\n7 8\n", [(2, 0, "expected 2 fields")], 0),
+        ("cornell", "1 2\nfoo bar\n5 6\n7 8\n0 0\n4 0\n4 2\n0 2\n", [(2, 0, "not a number")], 1),
+        ("cornell", "1 2\n\n0 0\n4 0\n4 2\n0 2\n", [(1, 0, "before the blank line 2")], 1),
+        ("cornell", "0 0\n4 0\nx\n0 2\n0 0\n4 0\n4 2\n0 2\n1 1\n",
+         [(3, 0, "expected 2 fields"), (9, 2, "incomplete rectangle: 1 of 4")], 1),
+        ("jacquard", "1;2;3;4\r\n", [(1, 0, "expected 5 fields")], 0),
+        ("jacquard", "1;2;3;4;5\r\n1;2;x;4;5\r\n6;7;8;9;10\r\n", [(2, 1, "not a number")], 2),
+        ("jacquard", "1 2 3 4 5\n", [(1, 0, "expected 5 fields")], 0),
+        ("frames", f"{FRAMES_HEADER}\n1 2 3 4\n", [(2, 0, "expected 5 fields")], 0),
+        ("frames", f"{FRAMES_HEADER}\n1 2 3 4 5\n1 2 3 4 five\n", [(3, 1, "not a number")], 1),
+    ],
+)
+def test_bad_lines_are_findings(fmt: str, text: str, expected: list[tuple[int, int, str]], good: int,
+                                tmp_path: Path) -> None:
+    """A malformed line is a finding (file:line, what is wrong), kept verbatim as an invalid
+    entry at its place; the other entries load and keep their indices."""
+    path = tmp_path / "bad.txt"
+    lf = LabelFile.parse(text, path, fmt)
+    got = [(f.line, f.entry, f.message) for f in lf.findings]
+    assert [(ln, e) for ln, e, _ in got] == [(ln, e) for ln, e, _ in expected]
+    for (_, _, msg), (_, _, needle) in zip(got, expected, strict=True):
+        assert needle in msg
+    assert all(str(f).startswith(f"{path}:{f.line}: ") for f in lf.findings)
+    assert lf.n_valid == good and lf.render() == text
+    assert np.isnan(lf.grasps()[[f.entry for f in lf.findings]]).all()
+    assert len(lf.warnings) >= len(expected) and all(str(path) in w for w in lf.warnings)
+
+
+def test_bad_line_survives_edits_and_can_be_fixed(tmp_path: Path) -> None:
+    text = "1;2;3;4;5\r\n1;2;x;4;5  \r\n6;7;8;9;10"
+    lf = LabelFile.parse(text, tmp_path / "0_ab_grasps.txt", "jacquard")
+    moved = lf.with_changes(replace={0: [10.0, 20.0, 0.0, 30.0, 5.0]}, delete={2}, append=[[1, 1, 0, 3, 3]])
+    assert moved.render().split("\r\n")[1] == "1;2;x;4;5  "  # byte for byte, same place
+    assert [f.line for f in moved.findings] == [2]
+    fixed = lf.with_changes(replace={1: parse_entry_text("jacquard", " 1;2;3;4;5 ")})
+    assert fixed.render() == "1;2;3;4;5\r\n1.0;2.0;3.0;4.0;5.0  \r\n6;7;8;9;10" and not fixed.findings
+    # A Cornell rectangle cut short at the end of a file without a final newline.
+    cl = LabelFile.parse("0 0\n4 0\n4 2\n0 2\n1 1\n2 2", tmp_path / "pcd0001cpos.txt", "cornell")
+    g = parse_entry_text("cornell", "10 10\n20 10\n20 14\n10 14")
+    assert cl.with_changes(replace={1: g}).render() == "0 0\n4 0\n4 2\n0 2\n10 10\n20 10\n20 14\n10 14"
+    for bad in ("1;2;3", "1;2;3;4;0", "", "1;2;3;4;5\n1;2;3;4;5"):
+        with pytest.raises(LabelParseError):
+            parse_entry_text("jacquard", bad)
 
 
 def test_empty_allowed_when_asked() -> None:
@@ -209,9 +250,13 @@ def test_binary_and_missing_label_files(tmp_path: Path) -> None:
     with pytest.raises(LabelParseError, match=r"pcd0001cpos.txt:2: binary data"):
         LabelFile.read(nul)
     latin = tmp_path / "pcd0002cpos.txt"
-    latin.write_bytes(b"1 2\n3 4\n\xff\xfe 6\n7 8\n")
-    with pytest.raises(LabelParseError, match=r"pcd0002cpos.txt:3: not UTF-8"):
-        LabelFile.read(latin)
+    raw = b"1 2\n3 4\n\xff\xfe 6\n7 8\n0 0\n4 0\n4 2\n0 2\n"
+    latin.write_bytes(raw)
+    lf = LabelFile.read(latin)  # the bad bytes spoil their rectangle only, and survive a write
+    assert [str(f) for f in lf.findings] == [f"{latin}:3: not UTF-8 text (in the rectangle of lines 1-4)"]
+    assert lf.n_valid == 1 and lf.to_bytes() == raw
+    lf.with_changes(replace={1: [5.0, 5.0, 0.0, 4.0, 2.0]}).write()
+    assert latin.read_bytes() == raw[:17] + b"3 4\n7 4\n7 6\n3 6\n"
     with pytest.raises(MissingFileError):
         LabelFile.read(tmp_path / "nope_cpos.txt")
 
