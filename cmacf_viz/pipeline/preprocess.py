@@ -8,8 +8,11 @@ Window policies:
 
 * ``resize``: the whole image is resampled to ``size`` x ``size`` (Jacquard, synthetic scenes;
   anisotropic for non-square images, grasps are mapped through their corners then).
-* ``center-crop``: a square of ``crop`` px (default: the image's shorter side) around the
-  image centre, then resampled (inference on raw Cornell frames, where no labels exist).
+* ``center-crop``: a square of ``crop`` px (default: ``crop_fraction`` of the image's shorter
+  side, else all of it) around the image centre, then resampled (inference on raw Cornell
+  frames, where no labels exist). ``crop_fraction`` carries a network's field of view across
+  image sizes: a Cornell-trained net saw a 300-px square of a 480-px-high frame (0.625), so on a
+  1024-px Jacquard frame it sees a centred 640-px square, objects at the scale it learned.
 * ``label-crop``: a square of ``crop`` px (default ``size``) around the mean of the GT corners,
   kept inside the image (Cornell training, as in GR-ConvNet; needs labels).
 
@@ -45,6 +48,7 @@ class PreprocessConfig:
     size: int = 224
     policy: str = "resize"
     crop: int | None = None
+    crop_fraction: float | None = None
     modality: str = "rgbd"
     depth_fill: str = "zero"
 
@@ -59,6 +63,8 @@ class PreprocessConfig:
             raise ValueError(f"input size must be at least 8 px, got {self.size}")
         if self.crop is not None and self.crop < 1:
             raise ValueError(f"crop side must be positive, got {self.crop}")
+        if self.crop_fraction is not None and not 0.0 < self.crop_fraction <= 1.0:
+            raise ValueError(f"crop fraction must be in (0, 1], got {self.crop_fraction}")
 
     @property
     def channels(self) -> int:
@@ -92,7 +98,7 @@ def window_for(shape: tuple[int, int], cfg: PreprocessConfig,
     if cfg.policy == "resize":
         return MapWindow(0.0, 0.0, float(h), float(w), cfg.size)
     if cfg.policy == "center-crop":
-        side = cfg.crop or min(h, w)
+        side = cfg.crop or (max(1, round(cfg.crop_fraction * min(h, w))) if cfg.crop_fraction else min(h, w))
         return MapWindow(float((h - side) // 2), float((w - side) // 2), float(side), float(side), cfg.size)
     side = cfg.crop or cfg.size
     g = as_grasp_array(grasps if grasps is not None else np.zeros((0, 5)))

@@ -35,6 +35,13 @@ def test_windows_per_policy() -> None:
     assert (w.top, w.left, w.height, w.width) == (0, 80, 480, 480)
     w = window_for(shape, PreprocessConfig(policy="center-crop", crop=300))
     assert (w.top, w.left, w.height, w.width) == (90, 170, 300, 300)
+    # a field-of-view share: Cornell's 300 of 480 rows on a Cornell frame and on a 1024-px frame
+    frac = PreprocessConfig(policy="center-crop", crop_fraction=300 / 480)
+    assert window_for(shape, frac) == window_for(shape, PreprocessConfig(policy="center-crop", crop=300))
+    w = window_for((1024, 1024), frac)
+    assert (w.top, w.left, w.height, w.width) == (192, 192, 640, 640)
+    with pytest.raises(ValueError, match="fraction"):
+        PreprocessConfig(policy="center-crop", crop_fraction=1.5)
     # label-crop: around the mean of the GT corners, kept inside the image
     w = window_for(shape, PreprocessConfig(policy="label-crop"), G)
     cx, cy = grasps_to_corners(G).reshape(-1, 2).mean(axis=0)
