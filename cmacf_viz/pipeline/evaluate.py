@@ -53,6 +53,9 @@ class SampleRow:
     best_gt: int
     best_pred: int
     object_id: str | None = None
+    #: the top ``max(top_n, 5)`` predicted grasps ``(k, 5)`` in image pixels, best first (what
+    #: the results table stores; None for rows read back from a CSV)
+    grasps: npt.NDArray[np.float64] | None = None
 
     @property
     def top_score(self) -> float:
@@ -111,11 +114,11 @@ class EvalResult:
         return {"model": self.model, "checkpoint": self.checkpoint, "samples": self.samples,
                 "accuracy": self.accuracy_dict(), "iou_mode": self.iou_mode, "top_n": self.top_n,
                 "failure_reasons": self.reasons(self.thresholds[0]),
+                # the same words as the viewer and the triage (codes kept above for scripts)
+                "failure_reasons_text": {reason_text(k): v for k, v in self.reasons(self.thresholds[0]).items()},
                 "latency_ms": self.latency_ms(), **self.extra}
 
 
-                # the same words as the viewer and the triage (codes kept above for scripts)
-                "failure_reasons_text": {reason_text(k): v for k, v in self.reasons(self.thresholds[0]).items()},
 def evaluate_predictions(predictions: Sequence[Prediction | tuple[npt.ArrayLike, npt.ArrayLike]],
                          ground_truth: Sequence[npt.ArrayLike], *, ids: Sequence[str] | None = None,
                          indices: Sequence[int] | None = None, iou_mode: str = "raster",
@@ -156,7 +159,8 @@ def evaluate_predictions(predictions: Sequence[Prediction | tuple[npt.ArrayLike,
             reason=str(m.reasons[k, 0]), scores=[float(s) for s in scores_l[k][:max(top_n, 5)]],
             latency_ms=lats[k], n_gt=int(m.n_gt[k]), n_pred=int(m.n_pred[k]),
             best_gt=int(m.best_gt[k]), best_pred=int(m.best_pred[k]),
-            object_id=object_ids[k] if object_ids is not None else None))
+            object_id=object_ids[k] if object_ids is not None else None,
+            grasps=grasps_l[k][:max(top_n, 5)]))
     return EvalResult(rows, iou_mode, top_n, thresholds, model, checkpoint)
 
 
