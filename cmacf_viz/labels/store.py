@@ -268,19 +268,26 @@ class LabelStore:
             return [(k, bad[r.origin]) for k, r in enumerate(e.state.rows)
                     if r.origin in bad and not np.isfinite(r.grasp).all()]
 
-    def fix_line(self, sample: str, row: int, text: str, base_version: int, client: str = "local") -> Ack:
-        """Replace unparsable row ``row`` with the entry typed as ``text`` (one line in the
-        file's own format; Cornell: 4 lines ``x y``), journaled like any edit. Raises
-        :class:`EditRejected` when ``text`` is not one valid entry (nothing is written)."""
+    def fix_op(self, sample: str, row: int, text: str) -> dict[str, Any]:
+        """The edit op that replaces unparsable row ``row`` with the entry typed as ``text`` (one
+        line in the file's own format; Cornell: its 4 lines ``x y``): a ``replace`` that also
+        records the line and the typed text. Raises :class:`EditRejected` when ``text`` is not
+        one valid entry or the row is no unparsable line (nothing is written)."""
         with self._lock:
             e = self._entry(sample)
+            line = next((f.line for k, f in self.findings(sample) if k == row), None)
+            if line is None:
+                raise EditRejected(f"sample {sample}: row {row} is not an unparsable line (fixed already?)")
             try:
                 g = parse_entry_text(e.fmt, text, self.root / e.rel)
             except LabelParseError as exc:
                 raise EditRejected(f"not a valid {e.fmt} entry: {exc.message}") from None
-            line = next((f.line for k, f in self.findings(sample) if k == row), None)
-            op = {"kind": "replace", "index": row, "grasp": g.tolist(), "fix_line": line, "text": text}
-            return self.edit(sample, op, base_version, client)
+            return {"kind": "replace", "index": row, "grasp": g.tolist(), "fix_line": line, "text": text}
+
+    def fix_line(self, sample: str, row: int, text: str, base_version: int, client: str = "local") -> Ack:
+        """Fix one unparsable line (see :meth:`fix_op`), journaled and durable like any edit."""
+        with self._lock:
+            return self.edit(sample, self.fix_op(sample, row, text), base_version, client)
 
     def touched(self) -> list[str]:
         with self._lock:
