@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Annotated
 
@@ -13,7 +14,8 @@ def register(app: typer.Typer) -> None:
     def record(
         out: Annotated[Path, typer.Argument(help="Recording to write (.rrd).")],
         data: Annotated[Path, typer.Option("--data", "-d", help="Dataset path (Cornell, Jacquard, frames, ...).")],
-        model: Annotated[list[str], typer.Option("--model", "-m", help="NAME or NAME=CHECKPOINT; repeat for each model.")],
+        model: Annotated[list[str], typer.Option("--model", "-m", help=(
+            "NAME[=CHECKPOINT][@LABEL]; repeat for each instance (the same NAME with other checkpoints too)."))],
         split: Annotated[str, typer.Option("--split", help="all, train or test (the viewer's split).")] = "all",
         limit: Annotated[int | None, typer.Option("--limit", min=1, help="At most this many samples.")] = None,
         format: Annotated[str | None, typer.Option("--format", help="Force a reader.")] = None,
@@ -21,21 +23,25 @@ def register(app: typer.Typer) -> None:
         top_k: Annotated[int, typer.Option("--top-k", min=1, help="Grasps logged per model and sample.")] = 5,
         iou_mode: Annotated[str, typer.Option("--iou-mode", help="raster (published numbers) or exact.")] = "raster",
         device: Annotated[str, typer.Option("--device")] = "cpu",
+        trust_pickle: Annotated[bool, typer.Option("--trust-pickle", help="Allow a GR-ConvNet whole-module pickle (restricted unpickler).")] = False,
         progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
+        labels: Annotated[str | None, typer.Option("--labels", help="GT: original, overlay (the editor's) or PATH; default: the overlay when one exists.")] = None,
     ) -> None:
         """Run every model over the split and log inputs, GT, predictions, maps, per-sample
         metrics and accuracy per Jaccard threshold into one Rerun recording."""
-        from cmacf_viz.data.open import open_dataset
         from cmacf_viz.data.sample import DataError
-        from cmacf_viz.pipeline.predictor import Predictor, PredictorError
-        from cmacf_viz.record.batch import ModelSpec, record_batch, split_indices
+        from cmacf_viz.labels.source import open_labeled
+        from cmacf_viz.pipeline.instances import load_instances
+        from cmacf_viz.pipeline.predictor import PredictorError
+        from cmacf_viz.record.batch import record_batch, split_indices
 
         if out.suffix != ".rrd":
             raise typer.BadParameter(f"{out}: the recording should end in .rrd")
         try:
-            specs = [ModelSpec.parse(m) for m in model]
-            predictors = [_load(Predictor, PredictorError, s, random_init, device) for s in specs]
-            dataset = open_dataset(data, format)
+            predictors = load_instances(model, device=device, trust_pickle=trust_pickle,
+                                        untrained="fallback" if random_init else "never")
+            dataset, label_source = open_labeled(data, format, labels)
+            typer.echo(label_source.message(data), err=True)
             indices = split_indices(dataset, split, limit)
         except (PredictorError, DataError, ValueError) as e:
             raise typer.BadParameter(str(e)) from None
@@ -67,23 +73,11 @@ def register(app: typer.Typer) -> None:
             plan = rp.plan(file, web=web, port=port, web_port=web_port, bind=bind)
         except FileNotFoundError as e:
             raise typer.BadParameter(str(e)) from None
-        proc = rp.start(plan)
-        if plan.url:
-            typer.echo(f"Rerun web viewer: {plan.url}")
-            typer.echo("Ctrl+C stops it.")
-        try:
-            proc.wait()
-        except KeyboardInterrupt:
-            pass
-        finally:
-            rp.stop(proc)
+        def started(_proc) -> None:
+            if plan.url:
+                typer.echo(f"Rerun web viewer: {plan.url}")
+                typer.echo("Ctrl+C (or SIGTERM) stops it.")
+                sys.stdout.flush()
 
+        rp.run(plan, started)  # stops the viewer's process group on exit, Ctrl-C and SIGTERM
 
-def _load(predictor_cls, error_cls, spec, random_init: bool, device: str):
-    """A predictor for ``spec``; ``--random-init`` only where no checkpoint is given or shipped."""
-    try:
-        return predictor_cls.load(spec.name, spec.checkpoint, device=device)
-    except error_cls:
-        if spec.checkpoint is not None or not random_init:
-            raise
-        return predictor_cls.load(spec.name, None, device=device, init="random")

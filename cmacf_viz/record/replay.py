@@ -14,6 +14,7 @@ import shutil
 import signal
 import subprocess
 import urllib.parse
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -89,3 +90,31 @@ def stop(proc: subprocess.Popen[bytes], timeout: float = 5.0) -> None:
         proc.wait(timeout=timeout)
     except ProcessLookupError:
         pass
+
+
+class _Terminated(Exception):
+    """Raised in the main thread by the SIGTERM/SIGHUP handler of :func:`run`."""
+
+
+def run(replay: ReplayPlan, started: Callable[[subprocess.Popen[bytes]], None] | None = None) -> int:
+    """Start the viewer, wait for it and stop it (its whole process group) however this ends:
+    the viewer exits, Ctrl-C, or SIGTERM/SIGHUP (by default those kill Python without running
+    ``finally``, which left the viewer and its ports behind). Returns the viewer's exit code,
+    or 0 when we stopped it."""
+    def on_signal(signum: int, frame: object) -> None:  # noqa: ARG001 - signal handler signature
+        raise _Terminated(signum)
+
+    old = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGHUP)}
+    proc: subprocess.Popen[bytes] | None = None
+    try:
+        proc = start(replay)
+        if started is not None:
+            started(proc)
+        return proc.wait()
+    except (KeyboardInterrupt, _Terminated):
+        return 0
+    finally:
+        if proc is not None:
+            stop(proc)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
