@@ -133,14 +133,15 @@ def grid_shape(n: int, max_columns: int = 4) -> tuple[int, int]:
 
 
 def grid_layout(models: list[str], image_size: tuple[int, int], *, with_depth: bool = True,
-                with_cloud: bool = True, max_columns: int = 4) -> list[Panel]:
-    """Panels for one sample of ``image_size = (height, width)``: GT/RGB, depth, one per model,
-    then the 3D cloud, filled row by row."""
+                with_cloud: bool = True, max_columns: int = 4,
+                titles: dict[str, str] | None = None) -> list[Panel]:
+    """Panels for one sample of ``image_size = (height, width)``: GT/RGB, depth, one per model
+    (keyed by label, titled ``titles[label]`` when given), then the 3D cloud, row by row."""
     h, w = image_size
     specs: list[tuple[str, str, str, str | None]] = [("gt", "GT / RGB", "rgb", None)]
     if with_depth:
         specs.append(("depth", "depth", "depth", None))
-    specs += [(f"model/{m}", m, "model", m) for m in models]
+    specs += [(f"model/{m}", (titles or {}).get(m, m), "model", m) for m in models]
     if with_cloud:
         specs.append(("cloud", "3D point cloud", "cloud", None))
     cols, _ = grid_shape(len(specs), max_columns)

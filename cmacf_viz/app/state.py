@@ -26,14 +26,24 @@ from cmacf_viz.data.sample import Dataset, Sample
 
 @dataclass(slots=True)
 class ModelEntry:
-    """A loaded model as the app shows it: registry name, predictor, checkpoint path (None for
-    a freshly initialised, untrained model) and its overlay colour."""
+    """A loaded model instance as the app shows it: ``name`` is the instance's unique label (the
+    key of every cache, panel and table; the network name when the instance is unlabelled),
+    predictor, checkpoint path (None for a freshly initialised, untrained model), overlay colour,
+    the network it runs and the panel title (label, checkpoint file name, kind)."""
 
     name: str
     predictor: Any
     checkpoint: str | None
     color: tuple[int, int, int]
     untrained: bool = False
+    network: str | None = None
+    title: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.network is None:
+            self.network = self.name
+        if self.title is None:
+            self.title = self.name + (" · untrained" if self.untrained else "")
 
     @property
     def cache_tag(self) -> str:
@@ -297,6 +307,7 @@ class ViewState:
     opacity: float = 0.6
     top_k: int = 3
     show_gt: bool = True
+    gt_mode: str = "auto"  # GT panel display mode, see app/gtdisplay.py (GT_MODES)
     show_negatives: bool = True
     show_scores: bool = True
     show_cloud: bool = True
@@ -305,4 +316,5 @@ class ViewState:
     split: str = "all"
     follow_live: bool = True
     selected: tuple[str, int] | None = None  # ("gt" | model name, rectangle index)
+    threshold: float = 0.25  # the IoU threshold the panels' pass/fail marks are drawn at
     seq: int = 0  # bumps on every sample change so late results for an old sample are ignored

@@ -30,7 +30,9 @@ from typing import Any
 
 import numpy as np
 
-from cmacf_viz.app import browse, colormaps, layout, render, space3d, summary
+from cmacf_viz.app import browse, colormaps, gtdisplay, layout, render, space3d, summary, verdict_view
+from cmacf_viz.app import stored as stored_results
+from cmacf_viz.app import table_gui
 from cmacf_viz.app.state import (
     HEATMAP_KINDS,
     ModelEntry,
@@ -40,7 +42,10 @@ from cmacf_viz.app.state import (
     SampleStore,
     ViewState,
 )
+from cmacf_viz.app.navigator import Navigator
+from cmacf_viz.app.textures import DisplayCache, panel_data
 from cmacf_viz.core.camera import Intrinsics
+from cmacf_viz.core.matches import GraspMatches, match_grasps
 from cmacf_viz.core.metric import ImageVerdict, evaluate_image
 from cmacf_viz.core.prediction import Prediction
 from cmacf_viz.data.base import DatasetBase
@@ -52,7 +57,8 @@ GUI_WIDTH_PX = 400  # the control panel's width (theme control_width="large"), k
 
 
 def model_entries(predictors: Sequence[Any]) -> list[ModelEntry]:
-    """Wrap predictors (``.name``, ``.checkpoint``) with colours; a predictor without a
+    """Wrap predictors (``.label`` else ``.name``, ``.checkpoint``, ``.title``) with colours,
+    keyed by label (two checkpoints of one network are two entries); a predictor without a
     checkpoint is a freshly initialised, untrained model."""
     out = []
     for i, p in enumerate(predictors):
@@ -60,11 +66,12 @@ def model_entries(predictors: Sequence[Any]) -> list[ModelEntry]:
             out.append(p)
             continue
         ckpt = getattr(p, "checkpoint", None)
-        out.append(ModelEntry(p.name, p, None if ckpt is None else str(ckpt), layout.model_color(i),
-                              untrained=ckpt is None))
-    names = [m.name for m in out]
-    if len(set(names)) != len(names):
-        raise ValueError(f"each model may be loaded once; got {names}")
+        label = getattr(p, "label", None) or p.name
+        out.append(ModelEntry(label, p, None if ckpt is None else str(ckpt), layout.model_color(i),
+                              untrained=ckpt is None, network=p.name, title=getattr(p, "title", None)))
+    labels = [m.name for m in out]
+    if len(set(labels)) != len(labels):
+        raise ValueError(f"model labels must be unique; got {labels}")
     return out
 
 
@@ -95,10 +102,13 @@ class ViewerApp:
                  editor_factory: Callable[[ClientSession], Any] | None = None,
                  watch_dir: str | Path | None = None,
                  reopen: Callable[[], DatasetBase] | None = None, top_k: int = 5,
-                 notice: str = "", watch_interval: float = 0.1) -> None:
+                 notice: str = "", watch_interval: float = 0.1, results: Any = None) -> None:
         self.server = server
         self.models = model_entries(predictors)
+        # The samples/triage table (built lazily, shared by the tabs); ``results``: serve --results.
+        self.tables = table_gui.TableSource.for_app(self, results)
         self.store = SampleStore(dataset)
+        self.textures = DisplayCache()
         self.cache = PredictionCache()
         self.recorder = recorder
         self.editor_factory = editor_factory
@@ -107,6 +117,7 @@ class ViewerApp:
         self.sessions: dict[int, ClientSession] = {}
         self.queue_ms: dict[tuple[str, str], float] = {}
         self.verdicts: dict[tuple[str, str], ImageVerdict] = {}
+        self.matches: dict[tuple[str, str], GraspMatches] = {}  # per-grasp verdicts (verdict_view)
         self._logged: set[str] = set()
         self._lock = threading.RLock()
         self._draw_thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cmacf-draw")
@@ -158,6 +169,21 @@ class ViewerApp:
             self.verdicts[key] = v
         return v
 
+    def grasp_matches(self, sample: Sample, model: str) -> GraspMatches | None:
+        """Every predicted grasp's verdict (and every GT rectangle's) for ``model`` on
+        ``sample``, computed once per labels version; None before the prediction exists."""
+        pred = self.prediction(sample.id, model)
+        if pred is None:
+            return None
+        key = (sample.id, model)
+        with self._lock:
+            if key in self.matches:
+                return self.matches[key]
+        m = match_grasps(pred.grasps, sample.grasps)
+        with self._lock:
+            self.matches[key] = m
+        return m
+
     def _on_result(self, index: int, sample_id: str, model: str, pred: Prediction | None,
                    error: str | None, queue_ms: float) -> None:
         """Worker thread: a model finished on a sample. Drawing goes to the draw thread, so the
@@ -181,6 +207,7 @@ class ViewerApp:
         for session in list(self.sessions.values()):
             try:
                 session.on_prediction(index, sample_id, model)
+                session.prepare(index, sample_id)
             except Exception:
                 traceback.print_exc()
         self._maybe_record(index, sample_id)
@@ -216,6 +243,7 @@ class ViewerApp:
         with self._lock:
             for m in self.model_names:
                 self.verdicts.pop((sid, m), None)
+                self.matches.pop((sid, m), None)
         for session in list(self.sessions.values()):
             if session.view.index == index:
                 session.show(index, keep_selection=True)
@@ -346,6 +374,8 @@ class ClientSession:
         self.scene = client.scene
         self.gui = client.gui
         self.view = ViewState(models=list(app.model_names), top_k=min(3, app.max_top_k))
+        if stored_results.any_stored(app.models):  # stored grasps first; maps only when asked for
+            self.view.heatmap = "none"
         self.lock = threading.RLock()
         self.sample: Sample | None = None
         self.panels: list[layout.Panel] = []
@@ -353,8 +383,13 @@ class ClientSession:
         self.placement: space3d.CloudPlacement | None = None
         self.K: Intrinsics | None = None
         self.images: dict[str, Any] = {}  # panel key -> ImageHandle (kept: click callbacks live on it)
+        self._shown: dict[str, Any] = {}  # panel key -> the image array it shows (not resent)
+        self._prepared: set[str] = set()  # sample ids whose textures prepare() has made
+        self.tex_side = render.DISPLAY_MAX_SIDE  # texture side for this tab's panels (textures.py)
+        self.depth_fill: float | None = None
         self._panel_nodes: dict[str, set[str]] = {}
         self._score_labels: dict[str, dict] = {}  # model -> label handles, updated in place
+        self._gt_labels: dict = {}  # GT jaw-count labels (gtdisplay.draw_gt), updated in place
         self._syncing = False
         self._layout_key: tuple | None = None
         self.order: list[int] = []
@@ -392,8 +427,7 @@ class ClientSession:
         with gui.add_folder("Models"):
             self.model_cbs = {}
             for m in app.models:
-                label = m.name + (" (untrained)" if m.untrained else "")
-                cb = gui.add_checkbox(label, initial_value=True)
+                cb = gui.add_checkbox(m.title or m.name, initial_value=True)
                 self.model_cbs[m.name] = cb
                 cb.on_update(lambda _e, name=m.name: self._toggle_model(name))
         with gui.add_folder("Overlays"):
@@ -404,8 +438,10 @@ class ClientSession:
             self.topk = gui.add_slider("top-k", min=1, max=self.app.max_top_k, step=1,
                                        initial_value=self.view.top_k)
             self.gt_cb = gui.add_checkbox("GT rectangles", initial_value=True)
+            self.gt_mode_dd = gui.add_dropdown("GT display", options=gtdisplay.GT_MODES, initial_value=self.view.gt_mode)
             self.neg_cb = gui.add_checkbox("negatives (cneg)", initial_value=True)
             self.score_cb = gui.add_checkbox("score labels", initial_value=True)
+        self.verdict_ui = verdict_view.VerdictUI(self)  # threshold, legend, colour bar (its own folder)
         with gui.add_folder("3D"):
             self.cloud_cb = gui.add_checkbox("point cloud", initial_value=True)
             self.cloud_dd = gui.add_dropdown("colour cloud by", options=tuple(self.cloud_sources()),
@@ -423,6 +459,8 @@ class ClientSession:
             self.latency_md = gui.add_markdown("")
         with gui.add_folder("Samples", expand_by_default=False):
             self.samples_md = gui.add_markdown("")
+            self.samples_table = table_gui.TablePanel(gui, app.tables, lambda row, _sid: self.show(row),
+                                                      results_only=False, title="samples")
 
         self.slider.on_update(lambda _: self._from_slider())
         self.prev_btn.on_click(lambda _: self.go(-1))
@@ -430,11 +468,13 @@ class ClientSession:
         self.jump_btn.on_click(lambda _: self.jump(self.jump_text.value))
         self.split_dd.on_update(lambda _: self._set_order(split=self.split_dd.value))
         self.sort_dd.on_update(lambda _: self._set_order())
-        self.heat_dd.on_update(lambda _: self._set("heatmap", self.heat_dd.value, redraw_models=True))
+        self.heat_dd.on_update(lambda _: (self._set("heatmap", self.heat_dd.value, redraw_models=True),
+                                          stored_results.wants_maps(self)))
         self.cmap_dd.on_update(lambda _: self._set("cmap", self.cmap_dd.value, redraw_models=True))
         self.opacity.on_update(lambda _: self._set("opacity", float(self.opacity.value), redraw_models=True))
         self.topk.on_update(lambda _: self._set("top_k", int(self.topk.value), redraw_models=True))
         self.gt_cb.on_update(lambda _: self._set("show_gt", self.gt_cb.value, visibility=True))
+        self.gt_mode_dd.on_update(lambda _: self._set("gt_mode", self.gt_mode_dd.value, visibility=True))
         self.neg_cb.on_update(lambda _: self._set("show_negatives", self.neg_cb.value, visibility=True))
         self.score_cb.on_update(lambda _: self._set("show_scores", self.score_cb.value, visibility=True))
         self.cloud_cb.on_update(lambda _: self._set("show_cloud", self.cloud_cb.value, visibility=True))
@@ -447,6 +487,7 @@ class ClientSession:
         prev_cmd.on_trigger(lambda _: self.go(-1))
         next_cmd.on_trigger(lambda _: self.go(+1))
         heat_cmd.on_trigger(lambda _: self.cycle_heatmap())
+        self.nav = Navigator(self, FOV)  # the View folder: 2D / 3D, fit, reset view
 
     def cloud_sources(self) -> list[str]:
         out = ["rgb", "depth"]
@@ -456,6 +497,7 @@ class ClientSession:
 
     # -- view-state changes (the callbacks) -------------------------------------------------
     def start(self) -> None:
+        self.samples_table.refresh()
         self._set_order(show=False)
         first = self.order[0] if self.order else 0
         if self.app.watch is not None and self.view.follow_live and len(self.app.store):
@@ -472,7 +514,7 @@ class ClientSession:
                 return
             if redraw_models:
                 for m in self.view.models:
-                    self.draw_model(m)
+                    self.draw_model(m, gt_grippers=False)
                 self._redraw_cloud()
             if redraw_cloud:
                 self._redraw_cloud()
@@ -596,11 +638,31 @@ class ClientSession:
             self._prefetch(target)
             self._draw_sample(sample)
             for m in self.view.models:
-                self.draw_model(m)
+                self.draw_model(m, gt_grippers=False)
             self._redraw_cloud()
             self._redraw_highlight()
             self.draw_ms = (time.perf_counter() - t0) * 1e3
             self._publish_status()
+
+    def prepare(self, index: int, sample_id: str) -> None:
+        """Draw thread: make the textures of a sample the worker has just run on (the tab's
+        next one, prefetched), so that stepping to it sends cached bytes and computes nothing."""
+        if (self.sample is not None and self.sample.id == sample_id) or sample_id in self._prepared:
+            return
+        try:
+            sample = self.app.store.get(index)
+        except SampleLoadError:
+            return
+        if sample.id != sample_id:
+            return
+        self._prepared.add(sample_id)
+        if len(self._prepared) > 256:
+            self._prepared.clear()
+        cloud = self.panel("cloud") if self._layout_key is not None and self._layout_key[0] == sample.shape else None
+        K = intrinsics_of(sample) if sample.depth is not None else None
+        burn = gtdisplay.burn_rows(sample.grasps, self.view.gt_mode) if self.view.show_gt else None
+        panel_data(self.app.textures, sample, self.tex_side, burn=burn,
+                   cloud_plane=None if cloud is None else cloud.plane, K=K)
 
     def _prefetch(self, index: int) -> None:
         """Queue the next sample in this tab's order behind the current one (warm next)."""
@@ -618,39 +680,67 @@ class ClientSession:
         for handle in self.images.values():
             handle.remove()
         self.images.clear()
+        self._shown.clear()
         self._panel_nodes.clear()
         self._score_labels.clear()
+        self._gt_labels.clear()
+        self.verdict_ui.forget_layout()
         self.panels = layout.grid_layout(self.view.models, sample.shape, with_depth=sample.depth is not None,
-                                         with_cloud=sample.depth is not None)
+                                         with_cloud=sample.depth is not None,
+                                         titles={m.name: m.title or m.name for m in self.app.models})
         self._layout_key = key
         gt = self.panel("gt")
         if gt is not None and any(p.kind == "cloud" for p in self.panels):
             render.draw_program_anchor(self.scene, gt.plane)  # replaced in place, never removed
+        # One frame node per 2D panel (never removed: re-adding keeps its children), so the 3D
+        # mode can hide the panels by toggling one node each (navigator.py).
+        self._groups = {p.key: self.scene.add_frame(render.panel_prefix(p), show_axes=False,
+                                                    visible=self.nav.mode == "2d")
+                        for p in self.panels if p.kind != "cloud"}
+        self.nav.layout_changed()
+
+    def set_panels_visible(self, visible: bool) -> None:
+        """Show or hide the 2D panels (the 3D mode shows the cloud alone)."""
+        for handle in getattr(self, "_groups", {}).values():
+            handle.visible = visible
+
+    def zoom_changed(self, world_per_px: float, side: int) -> None:
+        """Camera moved (2D): keep edit handles a fixed screen size; resend the panels' images
+        at the texture size this zoom can show (only when it crosses a size bucket)."""
+        if self.editor is not None and hasattr(self.editor, "set_world_per_pixel"):
+            self.editor.set_world_per_pixel(world_per_px)
+        if side == self.tex_side:
+            return
+        with self.lock, self.client.atomic():
+            self.tex_side = side
+            if self.sample is not None:
+                self._draw_sample(self.sample)
+        self.client.flush()
+
+    def notify(self, title: str, body: str) -> None:
         try:
-            cam = self.client.camera
-            w, h = viewport_size(cam)
-            gui = min(0.6, GUI_WIDTH_PX / w)
-            pos, look = layout.top_down_camera(self.panels, FOV, aspect=w / h, gui_fraction=gui)
-            cam.fov = FOV
-            cam.position = pos
-            cam.look_at = look
-            cam.up_direction = (0.0, -1.0, 0.0)
+            self.client.add_notification(title, body, color="yellow", auto_close_seconds=5.0)
         except Exception:
             traceback.print_exc()
 
     def panel(self, key: str) -> layout.Panel | None:
         return next((p for p in self.panels if p.key == key), None)
 
-    def _image(self, panel: layout.Panel, image: np.ndarray) -> None:
-        """Set a panel's image, creating the plane (and its click callback) on first use."""
+    def _image(self, panel: layout.Panel, image: np.ndarray, data: bytes | None = None) -> None:
+        """Set a panel's image (at display size, ``data`` its cached JPEG), creating the plane
+        (and its click callback) on first use; an image the panel already shows is not resent."""
         handle = self.images.get(panel.key)
-        shown = render.display_image(image)
+        shown = image
         if handle is not None:
-            handle.image = shown
+            if self._shown.get(panel.key) is not shown:
+                render.set_image(handle, shown, data)
+                self._shown[panel.key] = shown
             return
+        self._shown[panel.key] = shown
         handle = render.draw_panel_base(self.scene, panel, shown)
         self._panel_nodes.setdefault(panel.key, set()).add(f"{render.panel_prefix(panel)}/title")
         handle.on_click(lambda event, p=panel: self.on_image_click(p, event))
+        handle.on_click(modifier="alt")(lambda event, p=panel: self.on_image_click(p, event))  # one jaw
         self.images[panel.key] = handle
 
     def _node(self, panel_key: str, name: str) -> str:
@@ -659,29 +749,26 @@ class ClientSession:
 
     def _draw_sample(self, sample: Sample) -> None:
         self._ensure_layout(sample)
-        rgb = render.sample_rgb(sample)
         gt = self.panel("gt")
         assert gt is not None
-        self._image(gt, rgb)
-        render.draw_rects(self.scene, self._node("gt", "/panels/gt/rects"), sample.grasps, gt.plane,
-                          layout.GT_COLOR, visible=self.view.show_gt)
+        self.K = intrinsics_of(sample) if sample.depth is not None else None
+        cloud_panel = self.panel("cloud")
+        burn = gtdisplay.burn_rows(sample.grasps, self.view.gt_mode) if self.view.show_gt else None
+        data = panel_data(self.app.textures, sample, self.tex_side, burn=burn,
+                                   cloud_plane=None if cloud_panel is None else cloud_panel.plane, K=self.K)
+        self._image(gt, data.rgb, data.rgb_jpeg)
+        self._draw_gt(sample)
         render.draw_rects(self.scene, self._node("gt", "/panels/gt/negatives"), sample.negatives, gt.plane,
                           layout.NEG_COLOR, visible=self.view.show_negatives)
         depth_panel = self.panel("depth")
-        if depth_panel is not None and sample.depth is not None:
-            shown = render.display_image(colormaps.depth_to_rgb(sample.depth))
-            if self.view.show_gt:
-                shown = render.burn_rects(shown, sample.grasps, layout.GT_COLOR, sample.shape[1])
-            self._image(depth_panel, shown)
+        if depth_panel is not None and data.depth is not None:
+            self._image(depth_panel, data.depth, data.depth_jpeg)
         for p in self.panels:
             if p.kind == "model":
-                self._image(p, rgb)
+                self._image(p, data.rgb, data.rgb_jpeg)
                 self._draw_model_gt(p, sample)
-        self.K = intrinsics_of(sample) if sample.depth is not None else None
-        cloud_panel = self.panel("cloud")
-        if sample.depth is not None and cloud_panel is not None and self.K is not None:
-            self.cloud = space3d.make_cloud(sample.depth, self.K)
-            self.placement = space3d.place_cloud(cloud_panel.plane, self.K, self.cloud.z_ref)
+        if data.cloud is not None and cloud_panel is not None:
+            self.cloud, self.placement, self.depth_fill = data.cloud, data.placement, data.fill
             self.scene.add_label(self._node("cloud", "/panels/cloud/title"), cloud_panel.title,
                                  position=cloud_panel.title_position, anchor="bottom-left", font_screen_scale=0.9)
             self._draw_gt_grippers(sample)
@@ -693,6 +780,23 @@ class ClientSession:
             except Exception:
                 traceback.print_exc()
 
+    def _matched_gt_rows(self, sample: Sample) -> list[int]:
+        """GT rows the shown models' best predictions were matched with (their verdicts)."""
+        return sorted({v.best_gt for m in self.view.models
+                       if (v := self.app.verdict(sample, m)) is not None and v.best_gt >= 0})
+
+    def _draw_gt(self, sample: Sample) -> None:
+        """The GT panel's rectangles in this tab's display mode (:mod:`gtdisplay`)."""
+        gt = self.panel("gt")
+        if gt is None:
+            return
+        self._node("gt", "/panels/gt/rects")
+        matched = self._matched_gt_rows(sample) if self.view.gt_mode == "matched" else []
+        _, self._gt_labels = gtdisplay.draw_gt(self.scene, "/panels/gt", sample.grasps, gt.plane, layout.GT_COLOR,
+                                               mode=self.view.gt_mode, matched=matched, visible=self.view.show_gt,
+                                               labels=self._gt_labels)
+        self._panel_nodes.setdefault("gt", set()).update(self._gt_labels)
+
     def _draw_gt_grippers(self, sample: Sample) -> None:
         """GT grippers in 3D: all of them for few rectangles, else those the models matched."""
         if sample.depth is None or self.K is None or self.placement is None:
@@ -703,7 +807,8 @@ class ClientSession:
                     if (v := self.app.verdict(sample, m)) is not None and v.best_gt >= 0}
             grasps = sample.grasps[sorted(rows)]
         render.draw_grippers(self.scene, self._node("cloud", "/cloud/grippers/gt"), grasps, sample.depth,
-                             self.K, self.placement, layout.GT_COLOR, visible=self.gripper_cbs["gt"].value)
+                             self.K, self.placement, layout.GT_COLOR, visible=self.gripper_cbs["gt"].value,
+                             fill=self.depth_fill)
 
     def _draw_model_gt(self, panel: layout.Panel, sample: Sample) -> None:
         """GT on a model's panel, thin: all of it when there are few rectangles; else (Jacquard
@@ -725,8 +830,10 @@ class ClientSession:
                 out[m] = p
         return out
 
-    def draw_model(self, model: str) -> bool:
-        """Draw one model's overlays for the current sample; False if not computed yet."""
+    def draw_model(self, model: str, gt_grippers: bool = True) -> bool:
+        """Draw one model's overlays for the current sample; False if not computed yet.
+        ``gt_grippers=False`` where the caller has just drawn the GT grippers for the sample
+        (a loop over the models redrew them once per model)."""
         sample = self.sample
         panel = self.panel(f"model/{model}")
         if sample is None or panel is None:
@@ -737,25 +844,28 @@ class ClientSession:
         entry = self.app.entry(model)
         prefix = render.panel_prefix(panel)
         self._draw_model_gt(panel, sample)
-        if len(sample.valid_grasps) > MAX_GT_ON_MODEL_PANEL:
+        if self.view.gt_mode == "matched":
+            self._draw_gt(sample)  # the GT panel shows what the models were matched with
+        if gt_grippers and len(sample.valid_grasps) > MAX_GT_ON_MODEL_PANEL:
             self._draw_gt_grippers(sample)
         heat_name = self._node(panel.key, f"{prefix}/heat")
         if self.view.heatmap != "none" and pred.maps:
-            rgba = colormaps.heatmap_rgba(pred.maps, self.view.heatmap, cmap=self.view.cmap,
-                                          opacity=self.view.opacity)
+            rgba = colormaps.heatmap_rgba(pred.maps, self.view.heatmap, opacity=self.view.opacity,
+                                          **self.verdict_ui.heat_kwargs(model))  # one range for all panels
             render.draw_heatmap(self.scene, heat_name, rgba, panel.plane, pred)
         else:
             self.scene.remove_by_name(heat_name)
         top = pred.top(self.view.top_k)
-        render.draw_rects(self.scene, self._node(panel.key, f"{prefix}/rects"), top.grasps, panel.plane, entry.color)
+        stored_results.draw_source_mark(self.scene, self._node(panel.key, f"{prefix}/source"), panel, pred)
+        pv = self.verdict_ui.draw_panel(panel, sample, pred)  # pass solid / fail dashed, matched GT
         self._score_labels[model] = render.draw_score_labels(
             self.scene, f"{prefix}/scores", top, panel.plane, self.view.top_k, visible=self.view.show_scores,
-            handles=self._score_labels.get(model))
+            handles=self._score_labels.get(model), marks=None if pv is None else pv.marks)
         self._panel_nodes.setdefault(panel.key, set()).update(f"{prefix}/scores/{i}" for i in range(self.app.max_top_k))
         if sample.depth is not None and self.K is not None and self.placement is not None:
             render.draw_grippers(self.scene, self._node("cloud", f"/cloud/grippers/{model}"), top.grasps,
                                  sample.depth, self.K, self.placement, entry.color,
-                                 visible=self.gripper_cbs[model].value)
+                                 visible=self.gripper_cbs[model].value, fill=self.depth_fill)
         return True
 
     def _redraw_cloud(self) -> None:
@@ -774,7 +884,7 @@ class ClientSession:
                 return
             self._draw_sample(self.sample)
             for m in self.view.models:
-                self.draw_model(m)
+                self.draw_model(m, gt_grippers=False)
             self._redraw_cloud()
             self._redraw_highlight()
             self.client.flush()
@@ -793,6 +903,7 @@ class ClientSession:
                 return
             t0 = time.perf_counter()
             self.draw_model(model)
+            self.verdict_ui.sync_scale()
             if self.view.cloud_color.startswith(f"{model}:"):
                 self._redraw_cloud()
             self.draw_ms = (time.perf_counter() - t0) * 1e3
@@ -812,7 +923,8 @@ class ClientSession:
             err = self.app.prediction_error(sample.id, m)
             verdicts[m] = err if err is not None else self.app.verdict(sample, m)
         notes = [w for w in sample.warnings[:3]]
-        self.metrics_md.content = summary.metrics_markdown(verdicts, self.view.models)
+        self.metrics_md.content = summary.metrics_markdown(verdicts, self.view.models, threshold=self.view.threshold)
+        self.verdict_ui.refresh()
         self.latency_md.content = summary.latency_markdown(
             self.load_ms, self.draw_ms, self.predictions(),
             {m: self.app.queue_ms.get((sample.id, m), float("nan")) for m in self.view.models},
@@ -824,7 +936,10 @@ class ClientSession:
     def _refresh_samples_table(self) -> None:
         pos = self.order.index(self.view.index) if self.view.index in self.order else 0
         self.samples_md.content = summary.samples_markdown(
-            self.order, pos, self.app.store.ids, self.view.models, self.app.best_ious(), self.app.store.errors)
+            self.order, pos, self.app.tables.ids(), self.view.models, self.app.best_ious(),
+            self.app.store.errors)
+        if self.sample is not None:
+            self.samples_table.show_row_of(self.sample.id)
 
     # -- picking ---------------------------------------------------------------------------
     def on_image_click(self, panel: layout.Panel, event) -> None:
@@ -877,6 +992,7 @@ class ClientSession:
         sel = self._selected_grasp()
         if sel is None:
             render.draw_highlight(self.scene, None, None, None, None, None)
+            self.verdict_ui.selection_text()  # clears the match highlight
             self.selection_md.content = "_click a rectangle in 2D to see its gripper in 3D_"
             return
         grasp, score, panel = sel
@@ -891,6 +1007,9 @@ class ClientSession:
         assert self.view.selected is not None
         self.selection_md.content = summary.grasp_markdown(self.view.selected[0], self.view.selected[1], grasp,
                                                            score, centre, opening, filled)
+        verdict = self.verdict_ui.selection_text()  # its match on the other side, IoU, Δθ, reason
+        if verdict:
+            self.selection_md.content += "\n\n" + verdict
 
     def close(self) -> None:
         if self.editor is not None and hasattr(self.editor, "close"):

@@ -9,12 +9,6 @@ from __future__ import annotations
 
 import ipaddress
 import os
-import signal
-import sys
-import threading
-import time
-import urllib.error
-import urllib.request
 from pathlib import Path
 from typing import Annotated
 
@@ -34,47 +28,21 @@ def is_loopback(host: str) -> bool:
         return False
 
 
-def parse_model_spec(spec: str) -> tuple[str, str | None]:
-    """``NAME`` or ``NAME=CHECKPOINT``."""
-    name, sep, ckpt = spec.partition("=")
-    name = name.strip()
-    if not name or (sep and not ckpt.strip()):
-        raise typer.BadParameter(f"expected NAME or NAME=CHECKPOINT, got {spec!r}", param_hint="--model")
-    return name, (ckpt.strip() if sep else None)
-
-
-def wait_accepting(host: str, port: int, timeout: float = 20.0) -> bool:
-    """True once the server answers an HTTP request on ``host:port`` (it accepts clients)."""
-    target = "127.0.0.1" if host in ("0.0.0.0", "") else ("[::1]" if host == "::" else host)
-    if ":" in target and not target.startswith("["):
-        target = f"[{target}]"
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            with urllib.request.urlopen(f"http://{target}:{port}/", timeout=2):
-                return True
-        except (OSError, urllib.error.URLError):
-            time.sleep(0.05)
-    return False
-
-
-def load_models(specs: list[str], device: str, precision: str, threads: int | None = None) -> tuple[list, str]:
-    """Predictors for ``--model`` specs, or the shipped/untrained defaults; plus a notice (empty
-    when every model has trained weights). Raises ``PredictorError`` with a clear message."""
+def load_models(specs: list[str], device: str, precision: str, threads: int | None = None,
+                trust_pickle: bool = False) -> tuple[list, str]:
+    """Predictors for ``--model NAME[=CHECKPOINT][@LABEL]`` specs (a name with nothing shipped
+    runs untrained), or the shipped/untrained defaults; plus a notice (empty when every model has
+    trained weights). Raises ``PredictorError`` / ``ModelSpecError`` with a clear message."""
     from cmacf_viz.models import list_models
+    from cmacf_viz.pipeline.instances import load_instances
     from cmacf_viz.pipeline.predictor import Predictor
     from cmacf_viz.pipeline.zoo import model_dir, shipped_checkpoint
 
     registered = list_models()
     predictors = []
     if specs:
-        for spec in specs:
-            name, ckpt = parse_model_spec(spec)
-            if ckpt is None and shipped_checkpoint(name) is None:
-                predictors.append(Predictor.load(name, None, device=device, precision=precision, init="random",
-                                                 threads=threads))
-            else:
-                predictors.append(Predictor.load(name, ckpt, device=device, precision=precision, threads=threads))
+        predictors = load_instances(specs, device=device, precision=precision, threads=threads,
+                                    trust_pickle=trust_pickle, untrained="fallback")
     else:
         shipped = [n for n in registered if shipped_checkpoint(n) is not None]
         if shipped:
@@ -85,7 +53,7 @@ def load_models(specs: list[str], device: str, precision: str, threads: int | No
                           for n in names]
             typer.echo(f"notice: no checkpoints in {model_dir()}; showing UNTRAINED (randomly initialised) "
                        f"models: {', '.join(names)}")
-    untrained = [p.name for p in predictors if p.checkpoint is None]
+    untrained = [getattr(p, "label", p.name) for p in predictors if p.checkpoint is None]
     notice = ""
     if untrained:
         notice = ("⚠ **untrained models** (random weights, predictions are meaningless): "
@@ -122,7 +90,11 @@ def register(app: typer.Typer) -> None:
     def serve(
         data: Annotated[Path | None, typer.Option("--data", help="Dataset: Cornell, Jacquard, frame folder, .pcd/.ply.")] = None,
         format: Annotated[str | None, typer.Option("--format", help=f"Force a reader: {', '.join(FORMATS)}.")] = None,
-        model: Annotated[list[str] | None, typer.Option("--model", "-m", help="NAME or NAME=CHECKPOINT; repeat for several.")] = None,
+        model: Annotated[list[str] | None, typer.Option("--model", "-m", help=(
+            "NAME[=CHECKPOINT][@LABEL]: a network or a checkpoint in model/, optionally with any checkpoint "
+            "file (ours, or an official one) and a label; repeat for several, the same NAME too."))] = None,
+        trust_pickle: Annotated[bool, typer.Option("--trust-pickle", help=(
+            "Allow a GR-ConvNet whole-module pickle (read with a restricted unpickler)."))] = False,
         host: Annotated[str, typer.Option("--host", help="Address to bind (loopback by default).")] = "127.0.0.1",
         port: Annotated[int, typer.Option("--port", min=0, max=65535, help="0 picks a free port.")] = 8080,
         allow_remote: Annotated[bool, typer.Option("--allow-remote", help="Needed to bind a non-loopback address.")] = False,
@@ -170,6 +142,9 @@ def register(app: typer.Typer) -> None:
                 dataset = reopen()
             elif data is not None:
                 dataset = open_dataset(data, format=format)
+                if len(dataset) == 0:  # as ``inspect`` does (a --watch folder may start empty)
+                    typer.echo(f"error: {data}: no {dataset.format} samples found", err=True)
+                    raise typer.Exit(2)
             else:
                 from cmacf_viz.data.synth import demo_path
 
@@ -178,44 +153,18 @@ def register(app: typer.Typer) -> None:
             typer.echo(f"error: {e}", err=True)
             raise typer.Exit(2) from None
         try:
-            predictors, notice = load_models(list(model or []), device, precision, threads)
+            predictors, notice = load_models(list(model or []), device, precision, threads, trust_pickle)
         except (PredictorError, KeyError, ValueError, RuntimeError) as e:
             typer.echo(f"error: cannot load model: {e}", err=True)
             raise typer.Exit(2) from None
-        names = [p.name for p in predictors]
+        names = [p.label for p in predictors]
         recorder = make_recorder(record, no_record, names)
         editor_factory = make_editor_factory(dataset, write_labels, recorder)
 
-        import viser
+        from cmacf_viz.app.server import run_viewer
 
-        from cmacf_viz.app.viewer import ViewerApp
-
-        server = viser.ViserServer(host=host, port=port, label="cmacf-viz", verbose=False)
-        server.gui.configure_theme(control_width="large", dark_mode=False)
-        viewer = ViewerApp(server, dataset, predictors, recorder=recorder, editor_factory=editor_factory,
-                           watch_dir=watch, reopen=reopen, top_k=top_k, notice=notice)
-        bound = server.get_port()
-        if not wait_accepting(host, bound):
-            typer.echo(f"error: server did not start on {host}:{bound}", err=True)
-            viewer.stop()
-            server.stop()
-            raise typer.Exit(1)
-        shown = f"[{host}]" if ":" in host else host
-        typer.echo(f"{len(dataset)} samples from {getattr(dataset, 'root', '?')}; models: {', '.join(names)}")
-        typer.echo(f"Serving on http://{shown}:{bound}")
-        sys.stdout.flush()
-
-        stop = threading.Event()
-
-        def on_signal(signum, frame):  # noqa: ARG001 - signal handler signature
-            stop.set()
-
-        signal.signal(signal.SIGINT, on_signal)
-        signal.signal(signal.SIGTERM, on_signal)
-        while not stop.wait(0.5):
-            pass
-        typer.echo("shutting down")
-        viewer.stop()
-        if editor_factory is not None and hasattr(editor_factory, "close"):
-            editor_factory.close()
-        server.stop()
+        code = run_viewer(dataset, predictors, host=host, port=port, recorder=recorder,
+                          editor_factory=editor_factory, watch_dir=watch, reopen=reopen, top_k=top_k,
+                          notice=notice, echo=typer.echo)
+        if code:
+            raise typer.Exit(code)

@@ -22,20 +22,9 @@ from cmacf_viz.record.session import SessionRecorder
 SPLITS = ("all", "train", "test")
 
 
-@dataclass(frozen=True, slots=True)
-class ModelSpec:
-    """``NAME`` or ``NAME=CHECKPOINT`` from the command line."""
-
-    name: str
-    checkpoint: str | None = None
-
-    @classmethod
-    def parse(cls, text: str) -> ModelSpec:
-        name, sep, ckpt = text.partition("=")
-        name = name.strip()
-        if not name or (sep and not ckpt.strip()):
-            raise ValueError(f"--model {text!r}: expected NAME or NAME=CHECKPOINT")
-        return cls(name, ckpt.strip() or None)
+def label_of(predictor: Any) -> str:
+    """The instance label a predictor is recorded under (its network name when unlabelled)."""
+    return str(getattr(predictor, "label", None) or predictor.name)
 
 
 def split_indices(dataset: Any, split: str = "all", limit: int | None = None) -> list[int]:
@@ -78,18 +67,21 @@ def record_batch(dataset: Any, predictors: Sequence[Any], out: str | Path, *,
                  indices: Sequence[int] | None = None, top_k: int = 5,
                  thresholds: Sequence[float] = THRESHOLDS, iou_mode: str = "raster",
                  progress: bool = True, recorder: SessionRecorder | None = None) -> BatchResult:
-    """Run every predictor (``.name``, ``.predict(sample, top_k)``) on every sample of
-    ``indices`` and log samples, predictions, per-sample metrics and running accuracy.
+    """Run every predictor (``.label`` or else ``.name``, ``.predict(sample, top_k)``) on every
+    sample of ``indices`` and log samples, predictions, per-sample metrics and running accuracy,
+    one ``/models/<label>/`` subtree per instance (two checkpoints of one network are two).
 
     A sample that fails to load, or a model that fails on a sample, is noted in ``/warnings``
     and skipped; the run goes on.
     """
-    names = [p.name for p in predictors]
+    names = [label_of(p) for p in predictors]
     if len(set(names)) != len(names):
-        raise ValueError(f"each model may appear once (one /models/<name>/ subtree each): {names}")
+        raise ValueError(f"each model label may appear once (one /models/<label>/ subtree each): {names}")
     idx = list(range(len(dataset))) if indices is None else [int(i) for i in indices]
     ths = tuple(float(t) for t in thresholds)
-    rec = recorder or SessionRecorder(out, names, thresholds=ths)
+    rec = recorder or SessionRecorder(out, names, thresholds=ths,
+                                      checkpoints={n: getattr(p, "checkpoint", None)
+                                                   for n, p in zip(names, predictors, strict=True)})
     rows: dict[str, list[SampleRow]] = {n: [] for n in names}
     skipped: list[dict[str, Any]] = []
     t_load = t_inf = t_eval = t_log = 0.0
@@ -114,12 +106,12 @@ def record_batch(dataset: Any, predictors: Sequence[Any], out: str | Path, *,
             t1 = time.perf_counter()
             t_load += t1 - t0
             preds: dict[str, Prediction] = {}
-            for p in predictors:
+            for name, p in zip(names, predictors, strict=True):
                 ts = time.perf_counter()
                 try:
-                    preds[p.name] = p.predict(sample, top_k)
+                    preds[name] = p.predict(sample, top_k)
                 except (RuntimeError, ValueError) as e:  # one model failing must not end the run
-                    rec.log_text(f"{p.name} failed on sample {i} ({sample.id}): {e}")
+                    rec.log_text(f"{name} failed on sample {i} ({sample.id}): {e}")
                 t_inf += time.perf_counter() - ts
             ts = time.perf_counter()
             verdicts = {}

@@ -1,10 +1,10 @@
 """The layout a recording opens with: models side by side, a 3D view, IoU over samples.
 
 Every 2D view shows the same image space (target frame ``image``) with the RGB frame: the GT
-view its labels, each model view that model's rectangles and quality map, so the views scrub
-together on the shared ``sample`` timeline and compare like for like. GT, angle and width are in
-each model's view but hidden (toggle them in the blueprint panel): Jacquard frames carry dozens
-of GT rectangles that would bury the five predicted ones.
+view its labels, each model view that model's rectangles, the GT (thin, its own entity
+``/models/<label>/gt``, so each view hides it on its own) and the quality map, so the views scrub
+together on the shared ``sample`` timeline and compare like for like. Angle and width are in each
+model's view but hidden (toggle them in the blueprint panel).
 """
 
 from __future__ import annotations
@@ -46,8 +46,8 @@ def model_view(name: str) -> rrb.Spatial2DView:
     hidden = rrb.EntityBehavior(visible=False)
     return rrb.Spatial2DView(
         name=model_view_name(name), origin="/",
-        contents=[L.RGB, L.GT_GRASPS, L.model_grasps(name), *[L.model_map(name, k) for k in L.MAP_KINDS]],
-        overrides={L.GT_GRASPS: hidden, L.model_map(name, "angle"): hidden, L.model_map(name, "width"): hidden},
+        contents=[L.RGB, L.model_gt(name), L.model_grasps(name), *[L.model_map(name, k) for k in L.MAP_KINDS]],
+        overrides={L.model_map(name, "angle"): hidden, L.model_map(name, "width"): hidden},
         spatial_information=_image_space())
 
 

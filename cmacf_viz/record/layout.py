@@ -1,7 +1,7 @@
 """Where everything lives in a cmacf-viz recording: entity paths, frames and timelines.
 
 One place for the names, so the session recorder, the batch recorder, the blueprint, the docs
-(docs/recordings.md) and the tests agree. Plain strings only; nothing here imports rerun.
+(docs/recordings.md) and the tests agree. Plain strings; only labels that are not plain names go through rerun's path escaping.
 
 Spaces are tied together with Rerun's named coordinate frames rather than by nesting paths, so
 the 2D overlays can stay at the top level (``/gt``, ``/models/<name>``) and still sit in the
@@ -67,10 +67,19 @@ _SAFE = re.compile(r"^[A-Za-z0-9_.\-]+$")
 
 
 def _part(name: str) -> str:
-    """A model name as one entity-path part; registry names are already safe."""
-    if not _SAFE.match(name):
-        raise ValueError(f"model name {name!r} cannot be an entity path part (use letters, digits, -, _, .)")
-    return name
+    """A model instance's label as one entity-path part: registry names are already safe; any
+    other label (``grconvnet3·epoch_17``, spaces, ``@``) is escaped with Rerun's own rules, so
+    the viewer shows it as written and two labels never map to one path."""
+    if _SAFE.match(name):
+        return name
+    from rerun import escape_entity_path_part
+
+    from cmacf_viz.core.modelspec import validate_label
+
+    if validate_label(name) != name:  # no slash or control character, no edge spaces
+        raise ValueError(f"model label {name!r} has leading or trailing spaces")
+
+    return escape_entity_path_part(name)
 
 
 def threshold_part(threshold: float) -> str:
@@ -84,6 +93,12 @@ def model_root(name: str) -> str:
 
 def model_grasps(name: str) -> str:
     return f"{model_root(name)}/grasps"
+
+
+def model_gt(name: str) -> str:
+    """The sample's GT rectangles again, in this model's subtree: shown in the model's view by
+    default and hidden there on its own (one entity per model), without touching ``/gt``."""
+    return f"{model_root(name)}/gt"
 
 
 def model_map(name: str, kind: str) -> str:
@@ -111,6 +126,11 @@ def model_metric(name: str, metric: str) -> str:
     return f"{model_metrics(name)}/{metric}"
 
 
+def model_reason(name: str) -> str:
+    """The verdict's reason per sample, as a text log in the app's words (``IoU too low``...)."""
+    return f"{model_metrics(name)}/reason"
+
+
 def model_success(name: str, threshold: float) -> str:
     """1.0 where the sample succeeds at ``threshold`` (IoU > threshold, angle within 30 deg)."""
     return f"{model_metrics(name)}/success/{threshold_part(threshold)}"
@@ -123,11 +143,6 @@ def summary_accuracy(name: str, threshold: float) -> str:
 
 def image_entities(models: list[str]) -> list[str]:
     """Every entity that lives in the ``image`` frame (2D, original pixels)."""
-def model_reason(name: str) -> str:
-    """The verdict's reason per sample, as a text log in the app's words (``IoU too low``...)."""
-    return f"{model_metrics(name)}/reason"
-
-
     out = [RGB, GT_GRASPS, GT_NEGATIVES]
-    out += [model_grasps(m) for m in models]
+    out += [model_grasps(m) for m in models] + [model_gt(m) for m in models]
     return out

@@ -84,12 +84,17 @@ class SessionRecorder:
     :meth:`log_edit` per label edit, :meth:`close` at the end (also a context manager)."""
 
     def __init__(self, path: str | Path | None, models: list[str], *,
+                 checkpoints: Mapping[str, str | None] | None = None,
                  application_id: str = L.APPLICATION_ID, recording_id: str | None = None,
                  thresholds: Sequence[float] = THRESHOLDS, max_points: int = MAX_POINTS,
                  depth_max_side: int = DEPTH_MAX_SIDE, width_max_px: float = im.WIDTH_MAX_PX) -> None:
         self.path = Path(path) if path is not None else default_path()
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.models = list(models)
+        if len(set(self.models)) != len(self.models):
+            raise ValueError(f"model labels must be unique (one /models/<label>/ subtree each): {self.models}")
+        #: label -> checkpoint path (None: untrained), for the accuracy table's checkpoint column
+        self.checkpoints = dict(checkpoints or {})
         for m in self.models:
             L.model_root(m)  # reject names that cannot be paths, before anything is written
         self.thresholds = tuple(float(t) for t in thresholds)
@@ -130,6 +135,8 @@ class SessionRecorder:
                     for k in L.MAP_KINDS}
         for m in self.models:
             rec.log(L.model_grasps(m), rr.LineStrips2D.from_fields(colors=[self.colour(m)], draw_order=20.0),
+                    static=True)
+            rec.log(L.model_gt(m), rr.LineStrips2D.from_fields(colors=[GT_COLOR], radii=[GT_RADIUS], draw_order=10.0),
                     static=True)
             for kind in L.MAP_KINDS:
                 rec.log(L.model_map(m, kind), rr.CoordinateFrame(L.map_frame(m)), contexts[kind],
@@ -193,8 +200,11 @@ class SessionRecorder:
             rec.log(L.WARNINGS, rr.TextLog(f"{sample.id}: {text}", level="WARN"))
 
     def _log_gt(self, sample: Sample) -> None:
-        self.rec.log(L.GT_GRASPS, rr.LineStrips2D(closed_strips(sample.grasps)))
+        gt = rr.LineStrips2D(closed_strips(sample.grasps))
+        self.rec.log(L.GT_GRASPS, gt)
         self.rec.log(L.GT_NEGATIVES, rr.LineStrips2D(closed_strips(sample.negatives)))
+        for m in self.models:  # the same rows again under each model, for that model's view
+            self.rec.log(L.model_gt(m), gt)
 
     def _log_prediction(self, m: str, p: Prediction | None) -> None:
         rec = self.rec
@@ -234,6 +244,10 @@ class SessionRecorder:
                 self.rec.log(f"{L.model_metrics(m)}/{key}", rr.Scalars(value))
         self._success[m][index] = tuple(bool(values.get(f"success/{L.threshold_part(t)}", 0.0))
                                         for t in self.thresholds)
+        code = getattr(verdict, "reason", None)
+        if code is not None:  # the first threshold's reason, in the viewer's and eval's words
+            self.rec.log(L.model_reason(m), rr.TextLog(f"{reason_text(code)} ({code})",
+                                                       level="INFO" if code == "ok" else "WARN"))
 
     def _log_accuracy(self) -> None:
         for m in self.models:
@@ -244,10 +258,6 @@ class SessionRecorder:
                      static=True)
 
     # -- summary ----------------------------------------------------------------------------
-        code = getattr(verdict, "reason", None)
-        if code is not None:  # the first threshold's reason, in the viewer's and eval's words
-            self.rec.log(L.model_reason(m), rr.TextLog(f"{reason_text(code)} ({code})",
-                                                       level="INFO" if code == "ok" else "WARN"))
     def accuracy(self, model: str) -> list[float]:
         """Accuracy per threshold over the distinct samples judged so far (NaN before any);
         a sample seen twice (e.g. after a label edit) counts with its latest verdict."""
@@ -258,12 +268,15 @@ class SessionRecorder:
         return a.mean(axis=0).tolist()
 
     def summary_markdown(self) -> str:
-        head = "| model | samples | " + " | ".join(f"acc@{t:.2f}" for t in self.thresholds) + " |"
-        sep = "|---|---:|" + "---:|" * len(self.thresholds)
+        """One row per model instance (label, checkpoint file, samples judged, accuracies)."""
+        head = "| model | checkpoint | samples | " + " | ".join(f"acc@{t:.2f}" for t in self.thresholds) + " |"
+        sep = "|---|---|---:|" + "---:|" * len(self.thresholds)
         lines = ["## Accuracy per Jaccard threshold", "", head, sep]
         for m in self.models:
             accs = " | ".join("-" if not np.isfinite(a) else f"{a:.3f}" for a in self.accuracy(m))
-            lines.append(f"| {m} | {len(self._success[m])} | {accs} |")
+            ckpt = self.checkpoints.get(m)
+            shown = Path(ckpt).name if ckpt else ("untrained" if m in self.checkpoints else "-")
+            lines.append(f"| {_md_cell(m)} | {_md_cell(shown)} | {len(self._success[m])} | {accs} |")
         return "\n".join(lines)
 
     # -- events -----------------------------------------------------------------------------
@@ -308,6 +321,11 @@ class SessionRecorder:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _md_cell(text: str) -> str:
+    """Text safe inside a markdown table cell (a ``|`` would start a new column)."""
+    return str(text).replace("|", "\\|")
 
 
 def _info_markdown(sample: Sample) -> str:

@@ -6,19 +6,14 @@ import signal
 import urllib.request
 
 import pytest
-import typer
 from browser_utils import ServerProcess, write_scene_frames
 from typer.testing import CliRunner
 
 from cmacf_viz.cli import app
-from cmacf_viz.commands.serve import is_loopback, parse_model_spec
+from cmacf_viz.commands.serve import is_loopback
 
 
-def test_model_specs_and_loopback() -> None:
-    assert parse_model_spec("cmacf") == ("cmacf", None)
-    assert parse_model_spec("ggcnn=model/x.safetensors") == ("ggcnn", "model/x.safetensors")
-    with pytest.raises(typer.BadParameter):
-        parse_model_spec("ggcnn=")
+def test_loopback() -> None:
     assert is_loopback("127.0.0.1") and is_loopback("localhost") and is_loopback("::1")
     assert not is_loopback("0.0.0.0") and not is_loopback("192.168.1.4") and not is_loopback("example.org")
 

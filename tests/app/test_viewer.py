@@ -61,9 +61,10 @@ def test_a_tab_gets_every_panel_and_each_models_overlays(app, server) -> None:
     gt = tab.last("LineSegmentsMessage", "/panels/gt/rects")
     assert gt.props.points.shape == (8, 2, 3)  # 2 GT rectangles x 4 edges
     assert tuple(gt.props.colors[0, 0]) == (40, 220, 60)
-    # Titles carry the registry names; the status says both overlays are drawn.
+    # Titles carry the instance labels and say the weights are untrained; the status says both
+    # overlays are drawn.
     titles = {m.props.text for m in tab.messages if type(m).__name__ == "LabelMessage"}
-    assert {"ggcnn", "grconvnet3", "GT / RGB", "depth", "3D point cloud"} <= titles
+    assert {"ggcnn · untrained", "grconvnet3 · untrained", "GT / RGB", "depth", "3D point cloud"} <= titles
     assert "`scene000` · overlays 2/2 ready" in s.status.content
     assert "| ggcnn |" in s.metrics_md.content and "| grconvnet3 |" in s.metrics_md.content
     assert "forward" in s.latency_md.content
@@ -261,11 +262,18 @@ def test_empty_watch_folder_waits_for_frames(server, small_predictors, tmp_path)
         app.stop()
 
 
-def test_model_names_must_be_unique_and_intrinsics_default(small_predictors) -> None:
-    with pytest.raises(ValueError, match="once"):
+def test_model_labels_must_be_unique_and_intrinsics_default(small_predictors) -> None:
+    import copy
+
+    with pytest.raises(ValueError, match="unique"):
         model_entries([small_predictors[0], small_predictors[0]])
     entries = model_entries(small_predictors)
     assert [e.name for e in entries] == ["ggcnn", "grconvnet3"] and all(e.untrained for e in entries)
+    twin = copy.copy(small_predictors[0])  # a second instance of one network, under its own label
+    twin.label = "ggcnn·b"
+    entries = model_entries([small_predictors[0], twin])
+    assert [(e.name, e.network) for e in entries] == [("ggcnn", "ggcnn"), ("ggcnn·b", "ggcnn")]
+    assert entries[1].title == "ggcnn·b · untrained"
     s = SceneDataset().load(0)
     assert intrinsics_of(s) == Intrinsics.default_for(128, 96)
     s.intrinsics = Intrinsics(200, 200, 127.5, 95.5, 256, 192)  # given for twice the size

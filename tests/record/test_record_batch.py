@@ -7,7 +7,7 @@ from record_utils import column, read_rrd, rows_by_sample
 from typer.testing import CliRunner
 
 from cmacf_viz.record import layout as L
-from cmacf_viz.record.batch import ModelSpec, record_batch, split_indices
+from cmacf_viz.record.batch import record_batch, split_indices
 
 MODELS = ["ggcnn", "grconvnet3"]
 
@@ -84,13 +84,9 @@ def test_cli_rejects_bad_input(tmp_path, jacquard_samples):
     assert r.exit_code != 0 and ".rrd" in r.output
 
 
-def test_model_spec_and_splits(jacquard_samples):
+def test_splits(jacquard_samples):
     from cmacf_viz.data.open import open_dataset
 
-    assert ModelSpec.parse("cmacf") == ModelSpec("cmacf", None)
-    assert ModelSpec.parse("ggcnn=model/ggcnn-jacquard") == ModelSpec("ggcnn", "model/ggcnn-jacquard")
-    with pytest.raises(ValueError):
-        ModelSpec.parse("ggcnn=")
     ds = open_dataset(jacquard_samples)
     train, test = split_indices(ds, "train"), split_indices(ds, "test")
     assert set(train).isdisjoint(test) and sorted(train + test) == list(range(len(ds)))
