@@ -61,7 +61,8 @@ def load_models(specs: list[str], device: str, precision: str, threads: int | No
     return predictors, notice
 
 
-def make_recorder(record: Path | None, no_record: bool, models: list[str]):
+def make_recorder(record: Path | None, no_record: bool, models: list[str],
+                  checkpoints: dict[str, str | None] | None = None):
     """The session recorder (``recordings/<date>-<time>-<id>.rrd`` unless ``--record PATH``),
     or None with ``--no-record`` or where the record layer is not installed."""
     if no_record:
@@ -71,7 +72,7 @@ def make_recorder(record: Path | None, no_record: bool, models: list[str]):
     except ImportError:
         typer.echo("notice: recording is unavailable (rerun-sdk not installed)")
         return None
-    rec = SessionRecorder(record, models)
+    rec = SessionRecorder(record, models, checkpoints=checkpoints)
     typer.echo(f"recording to {rec.path}")
     return rec
 
@@ -95,6 +96,9 @@ def register(app: typer.Typer) -> None:
             "file (ours, or an official one) and a label; repeat for several, the same NAME too."))] = None,
         trust_pickle: Annotated[bool, typer.Option("--trust-pickle", help=(
             "Allow a GR-ConvNet whole-module pickle (read with a restricted unpickler)."))] = False,
+        results: Annotated[list[Path] | None, typer.Option("--results", help=(
+            "A results folder of `cmacf-viz eval --out DIR` (repeatable): triage and samples table filled "
+            "at once from it, its stored top-k drawn, no inference (networks load only for heatmaps)."))] = None,
         host: Annotated[str, typer.Option("--host", help="Address to bind (loopback by default).")] = "127.0.0.1",
         port: Annotated[int, typer.Option("--port", min=0, max=65535, help="0 picks a free port.")] = 8080,
         allow_remote: Annotated[bool, typer.Option("--allow-remote", help="Needed to bind a non-loopback address.")] = False,
@@ -128,7 +132,6 @@ def register(app: typer.Typer) -> None:
         os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
         from cmacf_viz.data.open import open_dataset
         from cmacf_viz.data.sample import DataError
-        from cmacf_viz.pipeline.predictor import PredictorError
 
         reopen = None
         try:
@@ -152,19 +155,45 @@ def register(app: typer.Typer) -> None:
         except (DataError, FileNotFoundError) as e:
             typer.echo(f"error: {e}", err=True)
             raise typer.Exit(2) from None
-        try:
-            predictors, notice = load_models(list(model or []), device, precision, threads, trust_pickle)
-        except (PredictorError, KeyError, ValueError, RuntimeError) as e:
-            typer.echo(f"error: cannot load model: {e}", err=True)
-            raise typer.Exit(2) from None
-        names = [p.label for p in predictors]
-        recorder = make_recorder(record, no_record, names)
+        predictors, notice = [], ""
+        if model or not results:  # --results alone: the stored grasps, no network (nor torch) loaded
+            from cmacf_viz.pipeline.predictor import PredictorError
+
+            try:
+                predictors, notice = load_models(list(model or []), device, precision, threads, trust_pickle)
+            except (PredictorError, KeyError, ValueError, RuntimeError) as e:
+                typer.echo(f"error: cannot load model: {e}", err=True)
+                raise typer.Exit(2) from None
+        loaded_results = None
+        if results:
+            from cmacf_viz.app.layout import model_color
+            from cmacf_viz.app.stored import results_for_serve
+            from cmacf_viz.results import ResultsError
+
+            try:
+                stored, loaded_results = results_for_serve(results, dataset, predictors, model_color)
+            except ResultsError as e:
+                typer.echo(f"error: {e}", err=True)
+                raise typer.Exit(2) from None
+            predictors = [*predictors, *stored]
+        names = [getattr(p, "label", None) or p.name for p in predictors]
+        recorder = make_recorder(record, no_record, names, {p.label: p.checkpoint for p in predictors})
         editor_factory = make_editor_factory(dataset, write_labels, recorder)
+        if loaded_results is not None:
+            from cmacf_viz.app.stored import flag_edited, label_edits
+
+            flag_edited(loaded_results, dataset.ids, *label_edits(editor_factory))
+            n = sum(int(m.columns.has.sum()) for m in loaded_results.models)
+            typer.echo(f"results: {n} per-sample results of {len(loaded_results.models)} model instances from "
+                       f"{', '.join(str(r) for r in results)} in {loaded_results.seconds:.2f} s; "
+                       f"{loaded_results.stale_count()} flagged stale")
+            for note in loaded_results.notes:
+                typer.echo(f"results: {note}")
 
         from cmacf_viz.app.server import run_viewer
 
         code = run_viewer(dataset, predictors, host=host, port=port, recorder=recorder,
                           editor_factory=editor_factory, watch_dir=watch, reopen=reopen, top_k=top_k,
-                          notice=notice, echo=typer.echo)
+                          notice=notice, echo=typer.echo, results=loaded_results)
         if code:
             raise typer.Exit(code)
