@@ -12,7 +12,8 @@ labels_app = typer.Typer(help="Lint GT labels; show, export and apply label edit
                          no_args_is_help=True)
 
 
-def _journal_for(path: Path, journal: Path | None, overlay: Path | None) -> Path:
+def _journal_for(path: Path, journal: Path | None, overlay: Path | None, required: bool = True) -> Path | None:
+    """The edit journal for ``path``; None (when not ``required``) if there is none."""
     from cmacf_viz.labels.store import JOURNAL_NAME, STATE_DIR, state_dir_for
 
     if journal is not None:
@@ -23,6 +24,8 @@ def _journal_for(path: Path, journal: Path | None, overlay: Path | None) -> Path
     for c in candidates:
         if c.exists():
             return c
+    if not required:
+        return None
     raise typer.BadParameter(
         f"no edit journal for {path} (looked in {', '.join(str(c) for c in candidates)}); pass --journal")
 
@@ -83,11 +86,20 @@ def export(path: Annotated[Path, typer.Argument(exists=True, file_okay=False, he
     from cmacf_viz.data.sample import DataError
     from cmacf_viz.labels.export import export_dataset
 
+    from cmacf_viz.labels.export import records_exist
+    from cmacf_viz.labels.store import JOURNAL_NAME, state_dir_for
+
+    found = _journal_for(path, journal, overlay, required=False)
+    # no journal: nothing to apply, the copy is the dataset as it is
+    jpath = found if found is not None else state_dir_for(path, "overlay", overlay) / JOURNAL_NAME
     try:
-        rep = export_dataset(path, _journal_for(path, journal, overlay), out, hardlink=hardlink)
+        rep = export_dataset(path, jpath, out, hardlink=hardlink)
     except DataError as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(1) from None
+    if found is None or not records_exist(found):
+        where = found if found is not None else jpath
+        typer.echo(f"no edits for {path} (no edit journal at {where}): {out} is an identical copy", err=True)
     typer.echo(f"exported {path} -> {out}: {len(rep.written)} label files corrected"
                + (f", {len(rep.reviews)} review notes in .cmacf-labels/reviews.json" if rep.reviews else ""))
 

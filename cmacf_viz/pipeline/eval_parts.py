@@ -30,10 +30,20 @@ from cmacf_viz.pipeline.evaluate import THRESHOLDS, SampleRow
 
 PART_VERSION = 1
 PARTS_DIR = ".parts"
-#: test hook: a process SIGKILLs itself while writing its (N+1)-th part (tmp written, not
-#: renamed), as a rank killed mid-run would die; used by the resume tests
+#: test hook, ``N`` or ``RANK:N``: the process (of that rank) SIGKILLs itself while writing its
+#: (N+1)-th part (tmp written, not renamed), as a rank killed mid-run dies; the resume tests use it
 KILL_ENV = "CMACF_VIZ_EVAL_KILL_AFTER_PARTS"
 _written = 0
+
+
+def _kill_now() -> bool:
+    value = os.environ.get(KILL_ENV)
+    if not value:
+        return False
+    rank, _, n = value.rpartition(":")
+    if rank and rank != os.environ.get("RANK", "0"):
+        return False
+    return _written >= int(n)
 
 
 def safe_name(label: str) -> str:
@@ -109,8 +119,7 @@ def write_part(unit_dir: Path, key: str, part: Part) -> Path:
         fh.write(text)
         fh.flush()
         os.fsync(fh.fileno())
-    kill_after = os.environ.get(KILL_ENV)
-    if kill_after is not None and _written >= int(kill_after):
+    if _kill_now():
         os.kill(os.getpid(), signal.SIGKILL)  # as a killed rank: a tmp file, no part
     os.replace(tmp, path)
     _written += 1
@@ -136,7 +145,8 @@ def read_part(unit_dir: Path, key: str, p: int, indices: Sequence[int]) -> Part 
 
 
 def remove_temps(unit_dir: Path) -> int:
-    """Drop tmp files a dead process left (never trusted; this only tidies)."""
+    """Drop tmp files dead writers left (never trusted; this only tidies). Call only when no
+    process of the run is still writing."""
     n = 0
     if unit_dir.is_dir():
         for t in unit_dir.glob(".part_*.tmp"):

@@ -201,7 +201,6 @@ def run_sharded(job: EvalJob) -> dict[str, Any] | None:
             unit.meta = {"model": pred.name, "checkpoint": pred.checkpoint, "kind": pred.kind,
                          "checkpoint_hash": checkpoint_hash_of(pred),
                          "preprocessing": pred.preprocess.to_dict()}
-            remove_temps(unit.dir)
             todo, have = [], 0
             for p in mine(len(unit.ranges), ctx.rank, ctx.world_size):
                 if job.resume and read_part(unit.dir, unit.key, p, unit.indices(p)) is not None:
@@ -241,6 +240,8 @@ def run_sharded(job: EvalJob) -> dict[str, Any] | None:
         return None
     from cmacf_viz.pipeline.eval_outputs import write_outputs
 
+    for u in units:  # every rank is past the barrier: a tmp file left now is a dead writer's
+        remove_temps(u.dir)
     t0 = time.perf_counter()
     merged = [(u, merge_unit(u, job)) for u in units]
     t1 = time.perf_counter()
