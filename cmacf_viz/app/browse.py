@@ -50,16 +50,18 @@ def next_loadable(order: Sequence[int], start: int, direction: int,
 
 
 def find_id(ids: Sequence[str], query: str) -> int | None:
-    """Index of the sample whose id equals ``query``, else the first containing it; else None."""
+    """Index of the sample ``query`` names: the id equal to it, else (a number) that index,
+    else the first id containing it; None when nothing matches. An id that is itself a number
+    wins over the index (the table's ``TableModel.find`` follows the same rule)."""
     q = query.strip()
     if not q:
         return None
     for i, s in enumerate(ids):
         if s == q:
             return i
+    if q.isdigit() and int(q) < len(ids):
+        return int(q)
     for i, s in enumerate(ids):
         if q in s:
             return i
-    if q.isdigit() and int(q) < len(ids):
-        return int(q)
     return None

@@ -23,7 +23,11 @@ from typing import Any
 import numpy as np
 
 from cmacf_viz.app import layout, render
+from cmacf_viz.app.badlines import BadLinePanel
+from cmacf_viz.app.table_gui import TablePanel
 from cmacf_viz.app.triage_eval import DatasetEvaluation, Progress
+from cmacf_viz.app.triage_table import columns_from_rows
+from cmacf_viz.core.jawgroups import JawGroups, jaw_groups
 from cmacf_viz.data.sample import DataError, Dataset, Sample
 from cmacf_viz.labels import handles as hg
 from cmacf_viz.labels import triage
@@ -37,6 +41,7 @@ from cmacf_viz.labels.store import Ack, LabelStore, StaleEdit, StoreLocked
 
 HANDLE_COLORS = np.array([(255, 255, 255), (255, 140, 0), (255, 140, 0), (0, 200, 255), (230, 60, 230)],
                          dtype=np.uint8)
+LINT_ALL_MAX = 2000  # samples: up to this, the triage lints every label file (see labels_info)
 HANDLE_RADIUS = 0.012  # world units (panels are 1 unit wide)
 SELECTED_COLOR = (255, 230, 0)
 Z_EDIT = -0.004
@@ -68,6 +73,7 @@ HOTKEYS: tuple[tuple[str, str, str | None, str], ...] = (
     ("undo", "Z", "cmd/ctrl", "undo"),
     ("redo", "Z", "cmd/ctrl+shift", "redo"),
     ("target", "T", None, "toggle the training-target preview"),
+    ("one_jaw", "X", None, "edit one jaw of a jaw group / the whole group"),
 )
 NUDGE = {"left": (-1, 0), "right": (1, 0), "up": (0, -1), "down": (0, 1),
          "left10": (-10, 0), "right10": (10, 0), "up10": (0, -10), "down10": (0, 10)}
@@ -103,6 +109,7 @@ class LabelEditing:
         self.evaluation: DatasetEvaluation | None = None
         self._eval_requester: Editor | None = None
         self.editors: list[Editor] = []
+        self.edited_at: dict[str, float] = {}  # sample id -> time of its last edit in this server
         self._wrap_lock = threading.Lock()
         if announce:
             rec = self.store.recovery
@@ -124,9 +131,32 @@ class LabelEditing:
             if isinstance(ds, LabeledDataset) and ds.store is self.store:
                 return
             app.store.replace_dataset(LabeledDataset(ds, self.store))
+            if getattr(app, "tables", None) is not None:
+                app.tables.labels_info = self.labels_info
             for i, sid in enumerate(app.store.ids):
                 if self.store.has_labels(sid):
                     app.store.invalidate(i)
+
+    def labels_info(self) -> tuple[dict[str, list[dict[str, str]]], list[str]]:
+        """Lint findings and review flags for the triage table. Every label file is linted on a
+        dataset of up to ``LINT_ALL_MAX`` samples; beyond, only the edited ones (reading 55,000
+        files would stall the table for minutes)."""
+        ids = list(self.store.touched())
+        if len(self.store.dataset) <= LINT_ALL_MAX:
+            ids = [s for s in self.store.dataset.ids if self.store.has_labels(s)]
+        lint: dict[str, list[dict[str, str]]] = {}
+        flagged: list[str] = []
+        for sid in ids:
+            try:
+                snap = self.store.snapshot(sid)
+            except Exception:  # an unreadable label file is the viewer's error to show, not ours
+                continue
+            if snap.state.flagged:
+                flagged.append(sid)
+            probs = lint_grasps(snap.state.grasps())
+            if probs:
+                lint[sid] = [{"kind": p.kind} for p in probs]
+        return lint, flagged
 
     def evaluate_dataset(self, app: Any, requester: Editor | None = None) -> bool:
         """Start (or reuse the cache of) the whole-dataset evaluation of ``app``'s models in the
@@ -189,7 +219,10 @@ class Editor:
         self.last_saved: str = ""
         self._drag: dict[str, Any] | None = None
         self._syncing = False
+        self.one_jaw = False  # False: a jaw group (same grasp, several jaw sizes) is edited as one
+        self._groups: tuple[bytes, JawGroups] | None = None
         self._handles = None
+        self.handle_scale = 1.0  # of HANDLE_RADIUS: set from the zoom by set_world_per_pixel
         self._lint_key: tuple | None = None
         self._lock = threading.RLock()
         self.queue: list[str] = []
@@ -202,6 +235,8 @@ class Editor:
         with gui.add_folder("Edit GT"):
             self.saved_md = gui.add_markdown("_no edits yet_")
             self.sel_md = gui.add_markdown("_click a GT rectangle to edit it_")
+            self.bad_lines = BadLinePanel(self)  # label lines that do not parse, and their fix
+            self.cb_one_jaw = gui.add_checkbox("one jaw at a time (X, or Alt+click)", False)
             self.f_x = gui.add_number("centre x", 0.0, step=0.1)
             self.f_y = gui.add_number("centre y", 0.0, step=0.1)
             self.f_angle = gui.add_number("angle (deg)", 0.0, min=-90.0, max=90.0, step=0.1)
@@ -226,13 +261,14 @@ class Editor:
                                             "or give per_sample.csv files below_")
             self.t_eval = gui.add_text("per_sample.csv (comma-separated)",
                                        ",".join(str(p) for p in self.editing.eval_dirs))
-            names = [v.name for v in triage.BUILTIN_VIEWS] + self.editing.views.names()
-            self.dd_view = gui.add_dropdown("view", options=tuple(names), initial_value=names[0])
             self.b_queue = gui.add_button("build queue")
             self.b_qnext = gui.add_button("next in queue ▶")
-            self.t_view_name = gui.add_text("save view as", "")
-            self.b_view_save = gui.add_button("save view")
-            self.queue_md = gui.add_markdown("")
+            # The queue as a clickable table (view, filters, sort, save view): app/table_gui.py.
+            self.triage_table = TablePanel(gui, self.session.app.tables, lambda row, sid: self.session.show(row),
+                                           results_only=True, saved=self.editing.views, title="samples in triage",
+                                           on_order=self._set_queue)
+            self.dd_view, self.t_view_name = self.triage_table.w_view, self.triage_table.w_name
+            self.queue_md = self.triage_table.w_head
 
         for f in (self.f_x, self.f_y, self.f_angle, self.f_open, self.f_jaw):
             f.on_update(lambda _e: self._from_fields())
@@ -246,10 +282,10 @@ class Editor:
         self.cb_flagged.on_update(lambda _e: self._review_fields())
         self.b_note.on_click(lambda _e: self._review_fields())
         self.cb_target.on_update(lambda _e: self.set_target(self.cb_target.value))
+        self.cb_one_jaw.on_update(lambda _e: self.set_one_jaw(self.cb_one_jaw.value))
         self.b_evaluate.on_click(lambda _e: self.evaluate_dataset())
         self.b_queue.on_click(lambda _e: self.build_queue())
         self.b_qnext.on_click(lambda _e: self.queue_next())
-        self.b_view_save.on_click(lambda _e: self.save_view())
 
     def _build_commands(self) -> None:
         self.commands = []
@@ -267,6 +303,7 @@ class Editor:
             self.index, self.sample, self.plane = index, sample, plane
             if changed:
                 self.selected, self.adding = None, None
+            self.bad_lines.refresh()
             if not self.store.has_labels(sample.id):
                 self.version = 0
                 self.sel_md.content = "_this sample has no label file: editing is off_"
@@ -302,6 +339,8 @@ class Editor:
                 if self.commit({"kind": "add", "grasp": g.tolist()}, push_async=True):
                     self.selected = n
                 return
+            if getattr(event, "modifier", None) == "alt" and not self.one_jaw:
+                self.cb_one_jaw.value = True  # Alt+click: this one jaw, not its group
             self.select(layout.nearest_rect(self.sample.grasps, uv))
 
     def close(self) -> None:
@@ -311,6 +350,38 @@ class Editor:
     # -- selection ------------------------------------------------------------------------
     def grasps(self) -> np.ndarray:
         return np.zeros((0, 5)) if self.sample is None else np.asarray(self.sample.grasps)
+
+    # -- jaw groups: one grasp written once per jaw size (core/jawgroups.py) ----------------
+    def groups(self) -> JawGroups:
+        g = self.grasps()
+        key = g.tobytes()
+        if self._groups is None or self._groups[0] != key:
+            self._groups = (key, jaw_groups(g))
+        return self._groups[1]
+
+    def group_rows(self) -> np.ndarray | None:
+        """The rows an edit of the selection changes together: the selected row's jaw group
+        (None: the selection is one row, because it has no siblings or one-jaw mode is on)."""
+        g = self.grasps()
+        if self.selected is None or self.one_jaw or self.selected >= len(g) or not np.isfinite(g[self.selected]).all():
+            return None
+        rows = self.groups().of(self.selected)
+        return rows if len(rows) > 1 else None
+
+    def selection_grasp(self) -> np.ndarray:
+        """What the handles and fields show: a group's outline (shared centre, angle and
+        opening with its smallest jaw, as the GT panel draws it), else the selected row."""
+        g = self.grasps()
+        rows = self.group_rows()
+        if rows is None:
+            return g[self.selected].copy()
+        return g[rows[int(np.argmin(g[rows, 4]))]].copy()
+
+    def set_one_jaw(self, on: bool) -> None:
+        with self._lock:
+            self.one_jaw = bool(on)
+            self._sync_fields()
+            self._draw()
 
     def select(self, i: int | None) -> None:
         with self._lock:
@@ -322,6 +393,13 @@ class Editor:
     def select_step(self, delta: int) -> None:
         g = self.grasps()
         valid = [k for k in range(len(g)) if np.isfinite(g[k]).all()]
+        if not self.one_jaw:  # one stop per jaw group
+            ok = set(valid)
+            valid = [k for k in self.groups().first_rows().tolist() if k in ok]
+            if self.selected is not None and self.selected < len(g) and self.selected not in valid:
+                first = int(self.groups().of(self.selected)[0])  # a group's stop is its first row
+                if first in valid:
+                    self.selected = first
         if not valid:
             return
         if self.selected not in valid:
@@ -370,6 +448,10 @@ class Editor:
         kind = ack.record.op.get("kind", "edit")
         self.saved_md.content = (f"**saved ✓** v{ack.snapshot.version} · {kind} · {self.last_saved}"
                                  + ("" if ack.file_written else " (label file pending)"))
+        self.editing.edited_at[ack.record.sample] = time.time()
+        tables = getattr(self.session.app, "tables", None)
+        if tables is not None:  # the triage's suspects, flags and stale marks follow the edit
+            tables.labels_changed(ack.record.sample)
         recorder = self.editing.recorder
         if recorder is not None:
             ids = self.session.app.store.ids
@@ -403,9 +485,17 @@ class Editor:
         except Exception:
             traceback.print_exc()
 
-    def edit_selected(self, new: np.ndarray, base_version: int | None = None) -> Ack | None:
+    def edit_selected(self, new: np.ndarray, base_version: int | None = None,
+                      before: np.ndarray | None = None) -> Ack | None:
+        """Commit ``new`` for the selection: the whole jaw group (``set_group``: one journal
+        record, one undo step) unless one-jaw mode is on; ``before``: the grasp the edit
+        started from (a drag's start), else the current selection."""
         if self.selected is None:
             return None
+        rows = self.group_rows()
+        if rows is not None:
+            op = hg.group_op(rows, self.selection_grasp() if before is None else before, new)
+            return None if op is None else self.commit(op, base_version)
         old = self.grasps()[self.selected]
         fields = hg.fields_changed(old, new)
         if not fields and np.isfinite(old).all():
@@ -433,7 +523,10 @@ class Editor:
             self.sel_md.content = "_click one jaw end of the new rectangle on the GT image_"
 
     def delete(self) -> None:
-        if self.selected is not None and self.commit({"kind": "delete", "index": self.selected}):
+        rows = self.group_rows()
+        op = ({"kind": "delete", "index": self.selected} if rows is None
+              else {"kind": "delete_group", "indices": rows.tolist()})
+        if self.selected is not None and self.commit(op):
             self.selected = None
             self._draw()
 
@@ -493,9 +586,9 @@ class Editor:
             elif action == "select_prev":
                 self.select_step(-1)
             elif action in NUDGE and self.selected is not None:
-                self.edit_selected(hg.nudge(self.grasps()[self.selected], *NUDGE[action]))
+                self.edit_selected(hg.nudge(self.selection_grasp(), *NUDGE[action]))
             elif action in ROTATE and self.selected is not None:
-                self.edit_selected(hg.rotate_by(self.grasps()[self.selected], ROTATE[action]))
+                self.edit_selected(hg.rotate_by(self.selection_grasp(), ROTATE[action]))
             elif action == "accept":
                 if self.commit({"kind": "review", "reviewed": True}) is not None:
                     self.session.go(+1)
@@ -516,6 +609,8 @@ class Editor:
                 self.redo()
             elif action == "target":
                 self.cb_target.value = not self.cb_target.value
+            elif action == "one_jaw":
+                self.cb_one_jaw.value = not self.cb_one_jaw.value
         except Exception:
             traceback.print_exc()
 
@@ -533,7 +628,7 @@ class Editor:
             uv = self.plane.world_to_pixel(np.asarray(event.end_position))
             if event.phase == "start":
                 k = event.instance_index if event.instance_index is not None else 0
-                self._drag = {"handle": hg.HANDLES[int(k)], "grasp": self.grasps()[self.selected].copy(),
+                self._drag = {"handle": hg.HANDLES[int(k)], "grasp": self.selection_grasp(),
                               "uv": uv, "version": self.version, "index": self.selected, "sample": self.sample.id}
                 return
             d = self._drag
@@ -547,7 +642,7 @@ class Editor:
             self._drag = None  # "end" (also fires on cancel/disconnect): commit what was shown
             if d["index"] != self.selected:
                 return
-        self.edit_selected(new, base_version=d["version"])
+        self.edit_selected(new, base_version=d["version"], before=d["grasp"])
 
     # -- drawing --------------------------------------------------------------------------
     def _sync_fields(self) -> None:
@@ -561,14 +656,23 @@ class Editor:
                 self.cb_flagged.value = st.flagged
                 self.t_comment.value = st.comment
             if self.selected is not None and self.selected < len(g):
-                x, y, a, o, j = (float(v) for v in g[self.selected])
+                x, y, a, o, j = (float(v) for v in self.selection_grasp())
                 ok = all(math.isfinite(v) for v in (x, y, a, o, j))
                 if ok:
                     self.f_x.value, self.f_y.value = round(x, 3), round(y, 3)
                     self.f_angle.value = round(math.degrees(a), 3)
                     self.f_open.value, self.f_jaw.value = round(o, 3), round(j, 3)
-                self.sel_md.content = (f"rectangle **{self.selected}** of {len(g)} · v{self.version}"
-                                       + ("" if ok else " · invalid (NaN): type all five values to fix it"))
+                rows = self.group_rows()
+                if rows is not None:  # rows shown 1-based, as the file's lines are numbered
+                    jaws = ", ".join(f"{v:.1f}" for v in np.sort(g[rows, 4]))
+                    self.sel_md.content = (f"grasp **{int(self.groups().group_of[self.selected]) + 1}** of "
+                                           f"{len(self.groups())} · **{len(rows)} jaws** ({jaws} px), rectangles "
+                                           f"{rows[0]}–{rows[-1]} · v{self.version} · X: one jaw")
+                else:
+                    n_jaws = len(self.groups().of(self.selected)) if ok else 1
+                    self.sel_md.content = (f"rectangle **{self.selected}** of {len(g)} · v{self.version}"
+                                           + (f" · one jaw of {n_jaws}" if n_jaws > 1 else "")
+                                           + ("" if ok else " · invalid (NaN): type all five values to fix it"))
             elif self.adding is None:
                 self.sel_md.content = f"_click a GT rectangle to edit it_ · {len(g)} rectangles · v{self.version}"
         finally:
@@ -588,8 +692,16 @@ class Editor:
             return
         g = self.grasps()
         sel = None
+        rows = self.group_rows()
+        members = None
         if self.selected is not None and self.selected < len(g) and np.isfinite(g[self.selected]).all():
-            sel = g[self.selected] if preview is None else preview
+            sel = self.selection_grasp() if preview is None else preview
+            if rows is not None:  # every jaw of the group, thin, around the thick outline
+                members = g[rows] if preview is None else hg.group_preview(g[rows], self.selection_grasp(), preview)
+        if members is not None:
+            render.draw_rects(scene, f"{prefix}/jaws", members, plane, SELECTED_COLOR, thickness=1.0, z=Z_EDIT)
+        else:
+            scene.remove_by_name(f"{prefix}/jaws")
         if sel is not None:
             render.draw_rects(scene, f"{prefix}/selected", sel[None], plane, SELECTED_COLOR, thickness=3.0,
                               z=Z_EDIT)
@@ -601,13 +713,17 @@ class Editor:
                 self._handles.visible = False
         if self.adding:
             p = plane.pixel_to_world(self.adding[0], plane.centre[2] + Z_EDIT)
-            scene.add_icosphere(f"{prefix}/first_click", radius=HANDLE_RADIUS, color=(255, 140, 0), position=p)
+            scene.add_icosphere(f"{prefix}/first_click", radius=HANDLE_RADIUS * self.handle_scale, color=(255, 140, 0),
+                                position=p)
         else:
             scene.remove_by_name(f"{prefix}/first_click")
         if self.show_target:
             shown = g.copy()
             if preview is not None and self.selected is not None:
-                shown[self.selected] = preview
+                if members is not None and rows is not None:
+                    shown[rows] = members
+                else:
+                    shown[self.selected] = preview
             rgba = target_preview(shown, self.sample.shape)
             scene.add_image(f"{prefix}/target", rgba, plane.width, plane.height, format="png",
                             position=(plane.centre[0], plane.centre[1], plane.centre[2] + Z_TARGET),
@@ -632,13 +748,28 @@ class Editor:
                 np.asarray(sphere.faces, dtype=np.uint32),
                 batched_wxyzs=np.tile(np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32), (n, 1)),
                 batched_positions=positions, batched_colors=HANDLE_COLORS, cast_shadow=False,
-                receive_shadow=False)
+                receive_shadow=False, batched_scales=np.full(n, self.handle_scale, np.float32))
             h.on_drag("left")(self.on_drag)
             h.on_drag("left", modifier="shift")(self.on_drag)
             self._handles = h
         else:
             self._handles.batched_positions = positions
+            scales = self._handles.batched_scales
+            if scales is None or len(scales) != len(positions):
+                self._handles.batched_scales = np.full(len(positions), self.handle_scale, np.float32)
             self._handles.visible = True
+
+    def set_world_per_pixel(self, world_per_px: float) -> None:
+        """The camera zoomed (navigator.py): keep the handles navigation.HANDLE_SCREEN_PX wide."""
+        from cmacf_viz.app.navigation import handle_scale
+
+        scale = handle_scale(world_per_px, HANDLE_RADIUS)
+        if abs(scale - self.handle_scale) <= 0.02 * self.handle_scale:
+            return
+        self.handle_scale = scale
+        if self._handles is not None:
+            self._handles.batched_scales = np.full(len(self._handles.batched_positions), scale, np.float32)
+            self.session.client.flush()
 
     # -- triage ---------------------------------------------------------------------------
     def evaluate_dataset(self) -> None:
@@ -649,16 +780,17 @@ class Editor:
         if not self.editing.evaluate_dataset(self.session.app, self):
             self._notify("Evaluation running", "the dataset is being evaluated already", "gray")
 
-    def _table(self, source: str = "auto") -> triage.Table | None:
+    def _rows(self, source: str = "auto") -> tuple[str, list[triage.EvalRow]] | None:
         """Rows from the CSV field when it names files (``source="auto"``), else from the
-        dataset evaluation; ``source="evaluation"`` forces the latter."""
+        dataset evaluation; ``source="evaluation"`` forces the latter. ("", []) when neither
+        is given but the table has results already (``serve --results``)."""
         paths = [Path(p.strip()) for p in str(self.t_eval.value).split(",") if p.strip()]
         ev = self.editing.evaluation
         if source == "evaluation" or (not paths and ev is not None and ev.rows):
             if ev is None or not ev.rows:
                 self._notify("No evaluation", "click 'evaluate dataset' first", "yellow")
                 return None
-            return triage.Table.build(ev.rows)
+            return "evaluation", list(ev.rows)
         rows: list[triage.EvalRow] = []
         for p in paths:
             csv_path = p / "per_sample.csv" if p.is_dir() else p
@@ -667,42 +799,29 @@ class Editor:
             except (OSError, ValueError) as exc:
                 self._notify("Cannot read evaluation", f"{csv_path}: {exc}", "red")
                 return None
+        if not rows and self.session.app.tables.has_results:
+            return "", []
         if not rows:
             self._notify("No evaluation", "click 'evaluate dataset', or give one per_sample.csv per model "
-                         "(cmacf-viz eval writes them)", "yellow")
+                         "(cmacf-viz eval writes them), or start with --results DIR", "yellow")
             return None
-        return triage.Table.build(rows)
-
-    def _view(self) -> triage.View:
-        name = self.dd_view.value
-        for v in triage.BUILTIN_VIEWS:
-            if v.name == name:
-                return v
-        return self.editing.views.get(name)
+        return "csv", rows
 
     def build_queue(self, source: str = "auto") -> None:
-        table = self._table(source)
-        if table is None:
+        """Put the chosen rows in the app's table, apply the view, open the head of the queue."""
+        got = self._rows(source)
+        if got is None:
             return
-        lint = {}
-        for sid in table.order:
-            if self.store.has_labels(sid):
-                g = self.store.grasps(sid)
-                probs = lint_grasps(g)
-                if probs:
-                    lint[sid] = [{"kind": p.kind} for p in probs]
-        suspects = triage.label_suspects(table, lint_by_sample=lint)
-        flagged = [s for s in table.order if self.store.has_labels(s) and self.store.snapshot(s).state.flagged]
-        self.queue = triage.apply_view(table, self._view(), suspects=suspects, flagged=flagged)
-        why = {s.id: s.kind for s in suspects}
-        lines = []
-        for sid in self.queue[:15]:
-            rs = table.rows[sid]
-            desc = ", ".join(f"{m} {r.reason} {r.best_iou:.2f}" for m, r in rs.items())
-            lines.append(f"- `{sid}` {desc}" + (f" · **{why[sid]}**" if sid in why else ""))
-        self.queue_md.content = f"**{len(self.queue)} samples**\n" + "\n".join(lines)
+        name, rows = got
+        tables = self.session.app.tables
+        if name:
+            tables.set_source(name, columns_from_rows(rows, tables.ids(), source=name))
+        self.triage_table.refresh()
         if self.queue:  # the head of a fresh queue, even when the current sample is in it
             self.session.jump(self.queue[0])
+
+    def _set_queue(self, ids: list[str]) -> None:
+        self.queue = ids
 
     def queue_next(self) -> None:
         if not self.queue:
@@ -712,13 +831,6 @@ class Editor:
         self.session.jump(nxt)
 
     def save_view(self) -> None:
-        name = str(self.t_view_name.value).strip()
-        if not name:
+        """Save the table's current view (filters + sort) under the typed name."""
+        if self.triage_table.save_view() is None:
             self._notify("Name the view", "type a name in 'save view as'", "yellow")
-            return
-        base = self._view()
-        self.editing.views.save(replace(base, name=name))
-        names = [v.name for v in triage.BUILTIN_VIEWS] + self.editing.views.names()
-        for ed in list(self.editing.editors):
-            ed.dd_view.options = tuple(names)
-        self.dd_view.value = name

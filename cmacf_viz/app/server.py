@@ -44,14 +44,15 @@ def url_of(host: str, port: int) -> str:
 def run_viewer(dataset: Any, predictors: Sequence[Any], *, host: str = "127.0.0.1", port: int = 8080,
                recorder: Any = None, editor_factory: Any = None, watch_dir: Any = None,
                reopen: Callable[[], Any] | None = None, top_k: int = 5, notice: str = "",
-               echo: Callable[[str], None] = print, stop: threading.Event | None = None) -> int:
+               echo: Callable[[str], None] = print, stop: threading.Event | None = None,
+               results: Any = None) -> int:
     """Serve the viewer until SIGINT/SIGTERM (or ``stop`` is set); returns an exit code
     (1 when the server never accepted a connection). Prints the URL once it accepts."""
     from cmacf_viz.app.viewer import ViewerApp
 
     server = make_server(host, port)
     viewer = ViewerApp(server, dataset, predictors, recorder=recorder, editor_factory=editor_factory,
-                       watch_dir=watch_dir, reopen=reopen, top_k=top_k, notice=notice)
+                       watch_dir=watch_dir, reopen=reopen, top_k=top_k, notice=notice, results=results)
     bound = server.get_port()
     if not wait_accepting(host, bound):
         echo(f"error: server did not start on {host}:{bound}")

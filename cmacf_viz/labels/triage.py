@@ -277,6 +277,11 @@ class View:
     disagreement_only: bool = False
     suspects: tuple[str, ...] = ()  # suspect kinds to keep
     flagged_only: bool = False
+    # The app's table (app/table_gui.py) on top: a column sort replaces ``sort`` when set.
+    column: str = ""  # a table column key: "iou:<model>", "reason:<model>", "object", "best", …
+    descending: bool = False
+    object_id: str = ""  # exact object id, else a substring of it
+    stale_only: bool = False  # only results flagged stale (serve --results)
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
@@ -291,7 +296,9 @@ class View:
         return cls(name=str(d["name"]), sort=sort, reasons=tuple(d.get("reasons", ())),
                    model=d.get("model"), failures_only=bool(d.get("failures_only", False)),
                    disagreement_only=bool(d.get("disagreement_only", False)),
-                   suspects=tuple(d.get("suspects", ())), flagged_only=bool(d.get("flagged_only", False)))
+                   suspects=tuple(d.get("suspects", ())), flagged_only=bool(d.get("flagged_only", False)),
+                   column=str(d.get("column", "") or ""), descending=bool(d.get("descending", False)),
+                   object_id=str(d.get("object_id", "") or ""), stale_only=bool(d.get("stale_only", False)))
 
 
 def apply_view(table: Table, view: View, *, suspects: Sequence[Suspect] = (),
