@@ -4,48 +4,9 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
-
-#: Written by bench/bench_models.py; read (if present) for the latency column.
-BENCH_RESULTS = Path(__file__).resolve().parents[2] / "bench" / "results" / "bench_models.json"
-
-
-def _bench_latency() -> dict[str, float]:
-    try:
-        rows = json.loads(BENCH_RESULTS.read_text())["rows"]
-        return {r["name"]: float(r["fp32_ms"]) for r in rows if r.get("fp32_ms") is not None}
-    except (OSError, KeyError, ValueError, TypeError):
-        return {}
-
-
-def model_entries() -> list[dict[str, Any]]:
-    """One entry per registered name: name, params, input_channels and the default config."""
-    import torch
-
-    from cmacf_viz.models import create_model, list_models, model_info
-
-    latency = _bench_latency()
-    entries = []
-    for name in list_models():
-        with torch.device("meta"):  # count parameters without allocating or initialising them
-            model = create_model(name)
-        info = model_info(name)
-        entries.append(
-            {
-                "name": name,
-                "params": sum(p.numel() for p in model.parameters()),
-                "input_channels": info.input_channels,
-                "modality": info.modality,
-                "input_size": info.input_size,
-                "stride": model.stride,
-                "reference_params": info.reference_params,
-                "latency_ms": latency.get(name),
-                "description": info.description,
-            }
-        )
-    return entries
 
 
 def models_command(
@@ -57,6 +18,8 @@ def models_command(
 
     The latency column (CPU, batch 1, 224², fp32) comes from the last bench/bench_models.py run.
     """
+    from cmacf_viz.pipeline.catalog import model_entries
+
     entries = model_entries()
     if as_json:
         typer.echo(json.dumps(entries, indent=1))
