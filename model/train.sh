@@ -6,7 +6,9 @@ set -euo pipefail
 DATA=${DATA:-runs/synth2000}
 OUT=${OUT:-runs/train}
 CLI=${CLI:-.venv/bin/cmacf-viz}
-common=(--data "$DATA" --batch-size 8 --workers 0 --no-progress --seed 123 --resume)
+# --preset cpu-fast: one pass over the split per epoch (the runs below predate the paper preset,
+# now train's default, whose epoch is 1,000 batches of 32).
+common=(--data "$DATA" --preset cpu-fast --batch-size 8 --workers 0 --no-progress --seed 123 --resume)
 run() { # threads nice name size epochs [extra…]
   local threads=$1 nice=$2 name=$3 size=$4 epochs=$5; shift 5
   mkdir -p "$OUT/$name"

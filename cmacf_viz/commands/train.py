@@ -34,13 +34,14 @@ def register(app: typer.Typer) -> None:
         format: Annotated[str | None, typer.Option("--format", help="cornell, jacquard, frames (default: detected).")] = None,
         config: Annotated[list[str] | None, typer.Option("--config", help="Model option KEY=VALUE (repeatable), e.g. channel_size=8.")] = None,
         name: Annotated[str | None, typer.Option("--name", help="Checkpoint stem (default: the model name).")] = None,
-        epochs: Annotated[int, typer.Option("--epochs", min=1)] = 200,
-        steps_per_epoch: Annotated[int | None, typer.Option("--steps-per-epoch", min=1, help="Batches per epoch (default: one pass over the training split).")] = None,
-        batch_size: Annotated[int, typer.Option("--batch-size", min=1, help="Global batch (split over DDP ranks).")] = 32,
-        lr: Annotated[float, typer.Option("--lr")] = 1e-3,
-        lr_gamma: Annotated[float, typer.Option("--lr-gamma", help="ExponentialLR decay per epoch.")] = 0.98,
-        patience: Annotated[int, typer.Option("--patience", min=1, help="Early stopping: epochs without a better val accuracy.")] = 20,
-        size: Annotated[int, typer.Option("--size", min=8, help="Network input size.")] = 224,
+        preset: Annotated[str, typer.Option("--preset", help="paper (default: 1,000 batches of 32 per epoch, patience 20, 224 px) or cpu-fast (one pass, batches of 8, 112 px); options below override it.")] = "paper",
+        epochs: Annotated[int | None, typer.Option("--epochs", min=1, help="Most epochs (paper: 200, cpu-fast: 20).")] = None,
+        steps_per_epoch: Annotated[int | None, typer.Option("--steps-per-epoch", min=0, help="Batches per epoch (paper: 1000; 0 = one pass over the training split, cpu-fast's).")] = None,
+        batch_size: Annotated[int | None, typer.Option("--batch-size", min=1, help="Global batch, split over DDP ranks (paper: 32, cpu-fast: 8).")] = None,
+        lr: Annotated[float | None, typer.Option("--lr", help="Adam learning rate (1e-3).")] = None,
+        lr_gamma: Annotated[float | None, typer.Option("--lr-gamma", help="ExponentialLR decay per epoch (0.98).")] = None,
+        patience: Annotated[int | None, typer.Option("--patience", min=1, help="Early stopping: epochs without a better val accuracy (20).")] = None,
+        size: Annotated[int | None, typer.Option("--size", min=8, help="Network input size (paper: 224, cpu-fast: 112).")] = None,
         policy: Annotated[str | None, typer.Option("--policy", help="resize | center-crop | label-crop (default: label-crop for Cornell, else resize).")] = None,
         crop: Annotated[int | None, typer.Option("--crop", help="Crop side in image px (crop policies).")] = None,
         split: Annotated[str, typer.Option("--split", help="image (image-wise) or object (object-wise).")] = "image",
@@ -61,16 +62,17 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Adam + exponential decay, Smooth-L1 on the four maps, early stopping on val accuracy."""
         from cmacf_viz.pipeline.splitting import SplitSpec
-        from cmacf_viz.pipeline.train import TrainConfig
+        from cmacf_viz.pipeline.train import TrainConfig, preset_values
         from cmacf_viz.pipeline.train import train as run
 
         if split not in ("image", "object"):
             raise typer.BadParameter("choose image or object", param_hint="--split")
         try:
+            recipe = preset_values(preset, epochs=epochs, steps_per_epoch=steps_per_epoch, batch_size=batch_size,
+                                   size=size, lr=lr, lr_gamma=lr_gamma, patience=patience)
             cfg = TrainConfig(
                 model=model, data=str(data), out=str(out), format=format, name=name,
-                model_config=_parse_config(config or []), epochs=epochs, steps_per_epoch=steps_per_epoch,
-                batch_size=batch_size, lr=lr, lr_gamma=lr_gamma, patience=patience, size=size,
+                model_config=_parse_config(config or []), preset=preset, **recipe,
                 policy=policy, crop=crop,
                 split=SplitSpec(kind=split, test_fraction=test_fraction, folds=folds,
                                 fold=fold if folds else None, seed=seed),

@@ -44,6 +44,30 @@ from cmacf_viz.pipeline.preprocess import PreprocessConfig
 from cmacf_viz.pipeline.resume import has_state, load_state, save_state
 from cmacf_viz.pipeline.splitting import SplitSpec, data_manifest, select_split
 
+#: Named recipes: ``paper`` is the default (the paper's settings: an epoch is 1,000 batches of 32,
+#: Adam 1e-3 with exponential decay, early stopping after 20 epochs without a better validation
+#: accuracy, 224 px inputs); ``cpu-fast`` is what the shipped checkpoints used on a 2-core CPU (one
+#: pass over the split per epoch, batches of 8, 112 px). Options given on the command line win;
+#: the card records the preset and every resolved value.
+PRESETS: dict[str, dict[str, Any]] = {
+    "paper": {"epochs": 200, "steps_per_epoch": 1000, "batch_size": 32, "size": 224, "lr": 1e-3,
+              "lr_gamma": 0.98, "patience": 20},
+    "cpu-fast": {"epochs": 20, "steps_per_epoch": None, "batch_size": 8, "size": 112, "lr": 1e-3,
+                 "lr_gamma": 0.98, "patience": 20},
+}
+
+
+def preset_values(preset: str, **given: Any) -> dict[str, Any]:
+    """The preset's values, overridden by those given (None = not given). ``steps_per_epoch=0``
+    asks for one pass over the training split whatever the preset says."""
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; choose one of {tuple(PRESETS)}")
+    out = dict(PRESETS[preset])
+    out.update({k: v for k, v in given.items() if v is not None})
+    if out.get("steps_per_epoch") == 0:
+        out["steps_per_epoch"] = None
+    return out
+
 
 @dataclass
 class TrainConfig:
@@ -55,8 +79,8 @@ class TrainConfig:
     format: str | None = None
     name: str | None = None
     model_config: dict[str, Any] = field(default_factory=dict)
-    epochs: int = 200
-    steps_per_epoch: int | None = None
+    epochs: int = 200  # the defaults are the ``paper`` preset (PRESETS)
+    steps_per_epoch: int | None = 1000
     batch_size: int = 32
     lr: float = 1e-3
     lr_gamma: float = 0.98
@@ -78,6 +102,7 @@ class TrainConfig:
     resume: bool = False
     progress: bool = True
     command: str = ""
+    preset: str = "paper"
 
     def __post_init__(self) -> None:
         if self.precision not in PRECISIONS:
@@ -408,6 +433,7 @@ def _card(cfg: TrainConfig, model: torch.nn.Module, pre: PreprocessConfig, split
         "world_size": ctx.world_size, "precision": cfg.precision, "seed": cfg.seed,
         "optimizer": {"name": "Adam", "lr": cfg.lr, "scheduler": "ExponentialLR", "gamma": cfg.lr_gamma},
         "batch_size": cfg.batch_size, "steps_per_epoch": cfg.steps_per_epoch, "patience": cfg.patience,
+        "preset": cfg.preset,
         "loss": "sum of Smooth-L1 (beta=1) on pos, cos, sin, width",
         "augmentation": AugmentConfig(enabled=cfg.augment, zoom_min=cfg.zoom_min).to_dict(),
         "val_accuracy_0.25": val_acc, "width_scale": cfg.width_scale,
@@ -416,4 +442,4 @@ def _card(cfg: TrainConfig, model: torch.nn.Module, pre: PreprocessConfig, split
     return cards.trained_card(cfg.model, model, pre, training, accuracy, test_samples=len(split.test))
 
 
-__all__ = ["THRESHOLDS", "TrainConfig", "TrainResult", "train"]
+__all__ = ["PRESETS", "THRESHOLDS", "TrainConfig", "TrainResult", "preset_values", "train"]

@@ -120,3 +120,5 @@ def test_train_runs_unchanged_on_real_jacquard(jacquard_samples: Path, tmp_path:
     split = card["training_data"]["split"]
     assert split["kind"] == "object" and split["train"] + split["val"] + split["test"] == 13
     assert set(card["metrics"]["accuracy"]) == {"0.25", "0.30", "0.35", "0.40"}
+    td = card["training_data"]  # the paper preset, with the options given on the command line
+    assert (td["preset"], td["steps_per_epoch"], td["batch_size"], td["patience"]) == ("paper", 2, 2, 20)

@@ -99,3 +99,18 @@ def test_a_sample_that_does_not_load_is_skipped(tmp_path: Path) -> None:
         x, y, index = tds[0]
     assert index == 1 and x.shape == (4, 32, 32) and y.shape == (4, 32, 32)
     assert list(tds.bad) == [0] and str(bad) in tds.bad[0]
+
+
+def test_paper_recipe_is_the_default_and_presets_resolve() -> None:
+    from cmacf_viz.pipeline.train import PRESETS, preset_values
+
+    cfg = TrainConfig(model="cmacf", data="d", out="o")
+    paper = PRESETS["paper"]
+    assert (cfg.preset, cfg.steps_per_epoch, cfg.batch_size, cfg.patience, cfg.lr, cfg.size) == (
+        "paper", 1000, 32, 20, 1e-3, 224) == ("paper", paper["steps_per_epoch"], paper["batch_size"],
+                                               paper["patience"], paper["lr"], paper["size"])
+    fast = preset_values("cpu-fast", size=96)
+    assert fast["steps_per_epoch"] is None and fast["batch_size"] == 8 and fast["size"] == 96
+    assert preset_values("paper", steps_per_epoch=0)["steps_per_epoch"] is None  # 0 = one pass
+    with pytest.raises(ValueError, match="preset"):
+        preset_values("fastest")
