@@ -238,6 +238,10 @@ def convert(
     return save_checkpoint(net, official_card(net, prov, src, **fields_), dst)
 
 
+#: Rows of a Cornell frame (640 x 480): the field of view a Cornell-trained network learned from.
+CORNELL_ROWS = 480
+
+
 def official_card(net: nn.Module, prov: dict[str, Any], src: str | Path, **card_fields: Any) -> ModelCard:
     """The card an official checkpoint gets (on conversion, or when opened directly): marked
     ``official``, centre-crop inference, the width scale the original training used."""
@@ -255,6 +259,11 @@ def official_card(net: nn.Module, prov: dict[str, Any], src: str | Path, **card_
             "policy": "center-crop",
             "training_policy": "label-crop" if dataset == "cornell" else "resize",
             "width_scale": ORIGINAL_WIDTH_SCALE.get(name, 150.0),
+            # A Cornell-trained net saw a size-px square of a 480-row frame: keep that share of
+            # any frame so objects appear at the scale it learned (640 px of a 1024-px Jacquard
+            # frame for GG-CNN); the original code inpainted Cornell's missing depth.
+            **({"crop_fraction": round(size / CORNELL_ROWS, 4), "depth_fill": "inpaint"}
+               if dataset == "cornell" else {}),
         },
         training_data={"dataset": dataset, "origin": "official release of the original authors"},
         extra={"official": True},
