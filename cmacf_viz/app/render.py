@@ -9,6 +9,8 @@ line-segment node.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import cv2
 import numpy as np
 import numpy.typing as npt
@@ -74,14 +76,40 @@ def panel_prefix(panel: Panel) -> str:
 
 
 def draw_panel_base(scene, panel: Panel, image: npt.NDArray[np.uint8]):
-    """The panel's image plane and its title; returns the image handle (clickable)."""
-    img = display_image(image)
+    """The panel's image plane and its title; returns the image handle (clickable). ``image``
+    goes as it is: callers send it at display size (:mod:`cmacf_viz.app.textures`)."""
+    img = image
     handle = scene.add_image(f"{panel_prefix(panel)}/image", img, panel.plane.width,
                              panel.plane.height, format="jpeg", jpeg_quality=85,
                              position=panel.plane.centre, cast_shadow=False, receive_shadow=False)
     scene.add_label(f"{panel_prefix(panel)}/title", panel.title, position=panel.title_position,
                     anchor="bottom-left", font_screen_scale=0.9)
     return handle
+
+
+def encode_jpeg(image: npt.NDArray[np.uint8], quality: int = 85) -> bytes:
+    """JPEG bytes as viser's ``add_image(format="jpeg")`` would send them (RGB in)."""
+    ok, buf = cv2.imencode(".jpeg", cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2BGR),
+                           [int(cv2.IMWRITE_JPEG_QUALITY), quality])
+    if not ok:
+        raise ValueError("JPEG encoding failed")
+    return buf.tobytes()
+
+
+def set_image(handle, image: npt.NDArray[np.uint8], data: bytes | None = None) -> None:
+    """Show ``image`` on an existing image handle; with ``data`` (its JPEG bytes, cached per
+    sample) viser does not encode it again. The same image on six panels and every step back
+    to a sample was six encodes per step.
+
+    viser 1.1 keeps the encoded texture in the handle's ``_format``/``_data`` props (its own
+    ``image`` setter assigns them the same way); if a later viser lacks them, the public
+    setter is used."""
+    if data is None or not (hasattr(handle, "_data") and hasattr(handle, "_format")):
+        handle.image = image
+        return
+    handle._image = image
+    handle._format = "jpeg"
+    handle._data = data
 
 
 def draw_rects(scene, name: str, grasps: npt.ArrayLike, plane: ImagePlane,
@@ -98,8 +126,10 @@ def draw_rects(scene, name: str, grasps: npt.ArrayLike, plane: ImagePlane,
 
 
 def draw_score_labels(scene, prefix: str, prediction: Prediction, plane: ImagePlane, k: int,
-                      *, visible: bool = True, handles: dict | None = None) -> dict:
-    """One "rank: score" label at the first corner of each of the top ``k`` rectangles.
+                      *, visible: bool = True, handles: dict | None = None,
+                      marks: Sequence[str] | None = None) -> dict:
+    """One "rank: score" label at the first corner of each of the top ``k`` rectangles
+    (``marks[i]``, e.g. the verdict's ✓ / ✗, in front of rank ``i`` when given).
 
     ``handles`` (name -> label handle, from the previous call for this panel) are updated in
     place and hidden when not needed, rather than removed and added again: a re-added label
@@ -116,6 +146,8 @@ def draw_score_labels(scene, prefix: str, prediction: Prediction, plane: ImagePl
         name = f"{prefix}/{i}"
         p = plane.pixel_to_world(corners[i, 0], plane.centre[2] + Z_RECTS)
         text = f"{i + 1}: {prediction.scores[i]:.2f}"
+        if marks is not None and i < len(marks) and marks[i]:
+            text = f"{marks[i]} {text}"
         h = handles.get(name)
         if h is None:
             handles[name] = scene.add_label(name, text, position=p, anchor="bottom-left", font_screen_scale=0.7,
@@ -155,8 +187,9 @@ def cloud_colors(cloud: space3d.Cloud, sample: Sample, source: str,
             if kind == "angle":
                 cols = colormaps.colorize_angle(np.nan_to_num(vals))
             else:
-                vmax = 1.0 if kind == "quality" else colormaps.width_range(pred.maps)
-                cols = colormaps.colorize(np.nan_to_num(vals), cmap, 0.0, vmax)
+                lo, vmax = (colormaps.quality_range([pred.maps]) if kind == "quality"
+                            else (0.0, colormaps.width_range(pred.maps)))  # scores > 1 not clipped
+                cols = colormaps.colorize(np.nan_to_num(vals), cmap, lo, vmax)
             cols[~inside] = (90, 90, 90)
             return cols
     z = cloud.points[:, 2]
@@ -192,9 +225,10 @@ def draw_program_anchor(scene, plane: ImagePlane, name: str = "/panels/gt/progra
 
 def draw_grippers(scene, name: str, grasps: npt.ArrayLike, depth: npt.NDArray[np.float32], K: Intrinsics,
                   placement: space3d.CloudPlacement, color: tuple[int, int, int], *,
-                  visible: bool = True, thickness: float = 2.0) -> space3d.GripperPoses:
-    """Parallel-jaw grippers for ``grasps`` in the cloud panel; returns their poses."""
-    poses = space3d.grasp_poses(grasps, depth, K)
+                  visible: bool = True, thickness: float = 2.0, fill: float | None = None) -> space3d.GripperPoses:
+    """Parallel-jaw grippers for ``grasps`` in the cloud panel; returns their poses (``fill``:
+    see :func:`space3d.grasp_poses`)."""
+    poses = space3d.grasp_poses(grasps, depth, K, fill)
     segs = space3d.gripper_segments(poses)
     if len(segs) == 0:
         scene.remove_by_name(name)
@@ -218,6 +252,6 @@ def draw_highlight(scene, grasp: npt.ArrayLike | None, plane: ImagePlane | None,
         draw_grippers(scene, "/highlight/gripper", g, depth, K, placement, HIGHLIGHT_COLOR, thickness=5.0)
 
 
-__all__ = ["GT_COLOR", "NEG_COLOR", "burn_rects", "display_image", "draw_cloud", "draw_grippers", "draw_heatmap",
+__all__ = ["GT_COLOR", "NEG_COLOR", "burn_rects", "display_image", "encode_jpeg", "set_image", "draw_cloud", "draw_grippers", "draw_heatmap",
            "draw_highlight", "draw_panel_base", "draw_program_anchor", "draw_rects", "draw_score_labels", "sample_rgb",
            "cloud_colors"]

@@ -34,7 +34,7 @@ def cloud_stride(height: int, width: int, max_points: int = MAX_CLOUD_POINTS) ->
 def depth_at(depth: npt.NDArray[np.float32], xy: npt.ArrayLike, radius: int = 3) -> npt.NDArray[np.float64]:
     """Median valid depth in a ``(2 radius + 1)``-pixel square around each ``(x, y)``; NaN where
     the window holds no valid depth (missing data or outside the image)."""
-    d = np.asarray(depth, dtype=np.float64)
+    d = np.asarray(depth)  # windows are cast below: a float64 copy of 1024² per call cost 4 ms
     pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     out = np.full(len(pts), np.nan)
     h, w = d.shape
@@ -42,7 +42,7 @@ def depth_at(depth: npt.NDArray[np.float32], xy: npt.ArrayLike, radius: int = 3)
         if not (np.isfinite(x) and np.isfinite(y)):
             continue
         c, r = int(round(x)), int(round(y))
-        win = d[max(0, r - radius):min(h, r + radius + 1), max(0, c - radius):min(w, c + radius + 1)]
+        win = d[max(0, r - radius):min(h, r + radius + 1), max(0, c - radius):min(w, c + radius + 1)].astype(np.float64)
         ok = win[np.isfinite(win) & (win > 0)]
         if ok.size:
             out[i] = float(np.median(ok))
@@ -61,14 +61,18 @@ class GripperPoses:
     depth_filled: npt.NDArray[np.bool_]
 
 
-def grasp_poses(grasps: npt.ArrayLike, depth: npt.NDArray[np.float32], K: Intrinsics) -> GripperPoses:
-    """3D poses for grasps in image pixels (see the module docstring)."""
+def grasp_poses(grasps: npt.ArrayLike, depth: npt.NDArray[np.float32], K: Intrinsics,
+                fill: float | None = None) -> GripperPoses:
+    """3D poses for grasps in image pixels (see the module docstring). ``fill`` is the depth
+    for centres with none under them (default: the image's median valid depth; pass it when
+    drawing several sets of grippers on one sample, a 1024² median costs ~15 ms each time)."""
     g = as_grasp_array(grasps)
     g = g[np.all(np.isfinite(g), axis=1)]
     z = depth_at(depth, g[:, :2])
-    valid = np.asarray(depth, dtype=np.float64)
-    valid = valid[np.isfinite(valid) & (valid > 0)]
-    fill = float(np.median(valid)) if valid.size else 1.0
+    if fill is None:
+        valid = np.asarray(depth)
+        valid = valid[np.isfinite(valid) & (valid > 0)]
+        fill = float(np.median(valid)) if valid.size else 1.0
     missing = ~np.isfinite(z)
     z = np.where(missing, fill, z)
     x = (g[:, 0] - K.cx) * z / K.fx
@@ -128,6 +132,26 @@ def place_cloud(plane: ImagePlane, K: Intrinsics, z_ref: float) -> CloudPlacemen
     p_centre = np.array([(K.width / 2 - 0.5 - K.cx) * z_ref / K.fx,
                          (K.height / 2 - 0.5 - K.cy) * z_ref / K.fy, z_ref])
     return CloudPlacement(np.asarray(plane.centre, dtype=np.float64) - s * p_centre, float(s))
+
+
+def fit_cloud(plane: ImagePlane, K: Intrinsics, cloud: Cloud, margin: float = 0.94) -> CloudPlacement:
+    """:func:`place_cloud`, shrunk and recentred so that every point's ``(x, y)`` lies inside
+    the panel (``margin`` of its width and height).
+
+    At the reference depth the image region fills the panel, but a point behind it (a Cornell
+    table, a far floor) deprojects wider than the image: with the plain placement a 640 x 480
+    cloud spilled over the next panel. The fit is one more similarity about the panel centre,
+    so the cloud keeps its shape and the grippers (placed with the same transform) stay on it."""
+    placement = place_cloud(plane, K, cloud.z_ref)
+    if len(cloud.points) == 0:
+        return placement
+    xy = placement.apply(cloud.points)[:, :2]
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    ext = np.maximum(hi - lo, 1e-12)
+    f = float(min(1.0, margin * plane.width / ext[0], margin * plane.height / ext[1]))
+    centre = np.asarray(plane.centre, dtype=np.float64)
+    bbox_centre = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, centre[2]])
+    return CloudPlacement(centre + f * (placement.offset - bbox_centre), placement.scale * f)
 
 
 @dataclass(frozen=True, slots=True)
