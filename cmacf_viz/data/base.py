@@ -13,6 +13,7 @@ from typing import Self
 import numpy as np
 import numpy.typing as npt
 
+from cmacf_viz.data.imageio import image_warnings
 from cmacf_viz.data.labelfile import LabelFile
 from cmacf_viz.data.sample import BadSample, CorruptImageError, DataError, Sample
 
@@ -91,7 +92,10 @@ class DatasetBase(ABC):
         return LabelFile.read(r.label_path, r.label_format)
 
     def load(self, index: int) -> Sample:
-        return self._load(self.records[index])
+        with image_warnings() as decoder_said:  # libpng/libtiff warnings, naming the file
+            sample = self._load(self.records[index])
+        sample.warnings.extend(decoder_said)
+        return sample
 
     @abstractmethod
     def _load(self, record: Record) -> Sample:

@@ -4,11 +4,26 @@
 Depth conventions (in memory): float32 metres, NaN where missing. Files: ``.tiff`` float32
 metres (0, negative or non-finite = missing), ``.png`` uint16 millimetres (0 = missing),
 ``.npy`` float metres (0, negative or non-finite = missing).
+
+libpng and libtiff (inside OpenCV) print their warnings straight to the C ``stderr``, where they
+interleave with our output and name no file. Every decode therefore runs with file descriptor 2
+pointed at a private capture file (:func:`_captured_stderr`; one lock per process, since fd 2 is
+process-wide), and what the libraries said becomes a warning of ours naming the file: appended
+to the list of an enclosing :func:`image_warnings` block (readers put them in
+``Sample.warnings``), else issued as an :class:`ImageDecodeWarning`. Anything else written to
+fd 2 meanwhile (another thread's traceback) is passed on to the real stderr unchanged.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
+import re
+import sys
+import tempfile
+import threading
+import warnings
+from collections.abc import Iterator
 from pathlib import Path
 
 import cv2
@@ -33,11 +48,82 @@ def _bytes(path: Path) -> bytes:
     return data
 
 
+class ImageDecodeWarning(UserWarning):
+    """A decoder library warned about an image file (outside an :func:`image_warnings` block)."""
+
+
+# What the codecs print: "libpng warning: ...", "libpng error: ...", OpenCV's log lines
+# "[ WARN:0@1.2] global grfmt_tiff.cpp:123 TIFF_Warning ..." and bare libtiff "TIFF...: ...".
+_LIB_LINE = re.compile(r"^(libpng |\[ ?(WARN|ERROR|INFO):|TIFF|OpenCV|(Warning|Error), )")
+_OPENCV_PREFIX = re.compile(r"^\[ ?(WARN|ERROR|INFO):[^\]]*\] (global )?\S+:\d+ ")
+_stderr_lock = threading.Lock()
+_capture_fd: int | None = None
+_sink = threading.local()
+
+
+@contextlib.contextmanager
+def image_warnings() -> Iterator[list[str]]:
+    """Collect the decoder warnings of the images read in this thread inside the block."""
+    prev = getattr(_sink, "items", None)
+    items: list[str] = []
+    _sink.items = items
+    try:
+        yield items
+    finally:
+        _sink.items = prev
+
+
+@contextlib.contextmanager
+def _captured_stderr() -> Iterator[list[str]]:
+    """Run the block with fd 2 redirected; yields the list that receives the library lines."""
+    global _capture_fd
+    lines: list[str] = []
+    with _stderr_lock:
+        if _capture_fd is None:
+            fd, name = tempfile.mkstemp(prefix="cmacf-viz-stderr-")
+            os.unlink(name)
+            _capture_fd = fd
+        with contextlib.suppress(Exception):
+            sys.stderr.flush()
+        os.ftruncate(_capture_fd, 0)
+        os.lseek(_capture_fd, 0, os.SEEK_SET)
+        saved = os.dup(2)
+        os.dup2(_capture_fd, 2)
+        try:
+            yield lines
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            size = os.lseek(_capture_fd, 0, os.SEEK_END)
+            text = os.pread(_capture_fd, size, 0).decode("utf-8", "replace") if size else ""
+            other = []
+            for line in text.splitlines():
+                if _LIB_LINE.match(line.strip()):
+                    lines.append(_OPENCV_PREFIX.sub("", line.strip()))
+                elif line:
+                    other.append(line)
+            if other:  # not ours to swallow
+                os.write(2, ("\n".join(other) + "\n").encode("utf-8", "replace"))
+
+
+def _report(path: Path, messages: list[str]) -> None:
+    items = getattr(_sink, "items", None)
+    for m in dict.fromkeys(messages):  # libpng repeats itself per row for some problems
+        text = f"{path}: decoder warning: {m}"
+        if items is not None:
+            items.append(text)
+        else:
+            warnings.warn(text, ImageDecodeWarning, stacklevel=4)
+
+
 def _decode(path: Path, flags: int) -> npt.NDArray:
     data = _bytes(path)
-    img = cv2.imdecode(np.frombuffer(data, np.uint8), flags)
+    with _captured_stderr() as said:
+        img = cv2.imdecode(np.frombuffer(data, np.uint8), flags)
     if img is None:
-        raise CorruptImageError(path, "cannot decode image (corrupt, truncated or not an image)")
+        why = f": {'; '.join(dict.fromkeys(said))}" if said else ""
+        raise CorruptImageError(path, f"cannot decode image (corrupt, truncated or not an image){why}")
+    _report(path, said)
     if path.suffix.lower() in (".jpg", ".jpeg") and b"\xff\xd9" not in data[-1024:]:
         raise CorruptImageError(path, "truncated JPEG (no end-of-image marker)")
     return img
