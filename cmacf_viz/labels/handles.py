@@ -145,6 +145,19 @@ def fields_changed(before: npt.ArrayLike, after: npt.ArrayLike) -> dict[str, flo
     return {n: float(a[k]) for k, n in enumerate(names) if not (a[k] == b[k])}
 
 
+def group_preview(rows: npt.ArrayLike, before: npt.ArrayLike, after: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """The rows ``(N, 5)`` of a jaw group after its outline went from ``before`` to ``after``
+    (what :func:`group_op` will store: shared fields set, jaws scaled), for the drag preview."""
+    out = np.asarray(rows, dtype=np.float64).reshape(-1, 5).copy()
+    b, a = _g(before), _g(after)
+    for k in range(4):
+        if not a[k] == b[k]:
+            out[:, k] = a[k]
+    if not a[4] == b[4]:
+        out[:, 4] *= a[4] / b[4]
+    return out
+
+
 def group_op(indices: npt.ArrayLike, before: npt.ArrayLike, after: npt.ArrayLike) -> dict | None:
     """The ``set_group`` op that turns a jaw group's outline ``before`` into ``after``.
 

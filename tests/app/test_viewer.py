@@ -290,7 +290,10 @@ def test_real_jacquard_views(jacquard_samples, server, small_predictors) -> None
         settle(app)
         assert s.sample.shape == (1024, 1024)
         gt = tab.last("LineSegmentsMessage", "/panels/gt/rects")
-        assert gt.props.points.shape[0] == 4 * len(s.sample.valid_grasps)
+        # 127 lines, 39 jaw groups: by default (dense) one jaw axis + two plates per group.
+        from cmacf_viz.core.jawgroups import jaw_groups
+
+        assert gt.props.points.shape[0] == 3 * len(jaw_groups(s.sample.grasps)) == 3 * 39
         pts = tab.last("PointCloudMessage", "/cloud/points").props.points
         assert 10_000 < len(pts) <= 20_000
         assert "overlays 1/1 ready" in s.status.content
