@@ -14,8 +14,8 @@ def register(app: typer.Typer) -> None:
     def record(
         out: Annotated[Path, typer.Argument(help="Recording to write (.rrd).")],
         data: Annotated[Path, typer.Option("--data", "-d", help="Dataset path (Cornell, Jacquard, frames, ...).")],
-        model: Annotated[list[str], typer.Option("--model", "-m", help=(
-            "NAME[=CHECKPOINT][@LABEL]; repeat for each instance (the same NAME with other checkpoints too)."))],
+        model: Annotated[list[str] | None, typer.Option("--model", "-m", help=(
+            "NAME[=CHECKPOINT][@LABEL]; repeat for each instance (the same NAME with other checkpoints too)."))] = None,
         split: Annotated[str, typer.Option("--split", help="all, train or test (the viewer's split).")] = "all",
         limit: Annotated[int | None, typer.Option("--limit", min=1, help="At most this many samples.")] = None,
         format: Annotated[str | None, typer.Option("--format", help="Force a reader.")] = None,
@@ -26,6 +26,7 @@ def register(app: typer.Typer) -> None:
         trust_pickle: Annotated[bool, typer.Option("--trust-pickle", help="Allow a GR-ConvNet whole-module pickle (restricted unpickler).")] = False,
         progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
         labels: Annotated[str | None, typer.Option("--labels", help="GT: original, overlay (the editor's) or PATH; default: the overlay when one exists.")] = None,
+        results: Annotated[list[Path] | None, typer.Option("--results", help="Record stored results (an `eval --out` folder; repeatable) instead of running --model.")] = None,
     ) -> None:
         """Run every model over the split and log inputs, GT, predictions, maps, per-sample
         metrics and accuracy per Jaccard threshold into one Rerun recording."""
@@ -37,6 +38,13 @@ def register(app: typer.Typer) -> None:
 
         if out.suffix != ".rrd":
             raise typer.BadParameter(f"{out}: the recording should end in .rrd")
+        if results:
+            from cmacf_viz.record.from_results import record_command
+
+            raise typer.Exit(record_command(out, data, results, models=model, split=split, limit=limit,
+                                            fmt=format, labels=labels, progress=progress))
+        if not model:
+            raise typer.BadParameter("give --model (one per instance) or --results DIR", param_hint="--model")
         try:
             predictors = load_instances(model, device=device, trust_pickle=trust_pickle,
                                         untrained="fallback" if random_init else "never")
