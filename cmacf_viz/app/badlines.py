@@ -23,7 +23,8 @@ def findings_markdown(findings: list[tuple[int, Any]]) -> str:
         return ""
     rows = [f"- `{f.path.name}:{f.line}` {f.message} (row {row})" for row, f in findings[:MAX_LISTED]]
     more = f"\n\n… and {len(findings) - MAX_LISTED} more" if len(findings) > MAX_LISTED else ""
-    return (f"**⚠ {len(findings)} label line{'s' if len(findings) != 1 else ''} that do not parse** "
+    n = len(findings)
+    return (f"**⚠ {n} label line{'s that do' if n != 1 else ' that does'} not parse** "
             "(kept as they are; pick one, correct it, *replace line*):\n" + "\n".join(rows) + more)
 
 
