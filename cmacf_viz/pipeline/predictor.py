@@ -115,9 +115,10 @@ class Predictor:
     @property
     def title(self) -> str:
         """What a panel is titled: label, checkpoint file name and kind where it applies
-        (``grconvnet3 · grconvnet3.safetensors · shipped``, ``grconvnet3 · untrained``)."""
+        (``grconvnet3 · grconvnet3.safetensors · shipped``, ``grconvnet3 · untrained``); the file
+        name is left out where the label already spells it (a label derived from the file)."""
         parts = [self.label]
-        if self.checkpoint_file is not None:
+        if self.checkpoint_file is not None and self.checkpoint_file not in self.label:
             parts.append(self.checkpoint_file)
         if self.kind != "file":
             parts.append(self.kind)
