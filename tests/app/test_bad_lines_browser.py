@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import shutil
 
+import cv2
+import numpy as np
 import pytest
-from browser_utils import ServerProcess, browser_page, open_viewer, ready_text, wait_text
+from browser_utils import ServerProcess, browser_page, open_viewer, ready_text, save_small_png, wait_text
 from labels_frames import write_scene_frames
 
 from cmacf_viz.data.labelfile import LabelFile
@@ -37,8 +39,12 @@ def test_bad_line_shown_and_fixed_in_the_browser(tmp_path_factory, shots_dir) ->
             wait_text(page, "1 label line that does not parse")  # the editor's list
             box = page.locator("textarea")  # viser's multiline text inputs
             raw = next(t for t in box.all() if t.input_value() == BAD)
+            for close in page.locator(".mantine-Notification-closeButton").all():  # the WebGL notice
+                close.click(force=True)
             raw.scroll_into_view_if_needed()
-            page.screenshot(path=str(shots_dir / "labels-bad-line.png"))
+            page.wait_for_timeout(500)
+            shot = cv2.imdecode(np.frombuffer(page.screenshot(), np.uint8), cv2.IMREAD_COLOR)[..., ::-1]
+            save_small_png(shot, shots_dir / "labels-bad-line.png")
             raw.fill(FIXED)
             page.wait_for_timeout(500)  # the value reaches the server before the click
             page.get_by_role("button", name="replace line").click()
