@@ -47,7 +47,12 @@ def register(app: typer.Typer) -> None:
         share, rank 0 merges (the same files as one process)."""
         from cmacf_viz.core.modelspec import ModelSpecError
         from cmacf_viz.data.sample import DataError
-        from cmacf_viz.pipeline.eval_shards import EvalIncomplete, EvalJob, instances_from_cli, run_sharded
+        from cmacf_viz.pipeline.eval_shards import (
+            EvalIncomplete,
+            EvalJob,
+            instances_from_cli,
+            run_sharded,
+        )
         from cmacf_viz.pipeline.eval_workers import WorkerFailed, run_workers
         from cmacf_viz.pipeline.predictor import PredictorError
         from cmacf_viz.pipeline.splitting import SplitSpec

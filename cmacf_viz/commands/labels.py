@@ -84,9 +84,7 @@ def export(path: Annotated[Path, typer.Argument(exists=True, file_okay=False, he
            hardlink: Annotated[bool, typer.Option(help="hard-link unchanged files instead of copying")] = False) -> None:
     """Write a corrected copy of the dataset: the originals plus the journal's edits."""
     from cmacf_viz.data.sample import DataError
-    from cmacf_viz.labels.export import export_dataset
-
-    from cmacf_viz.labels.export import records_exist
+    from cmacf_viz.labels.export import export_dataset, records_exist
     from cmacf_viz.labels.store import JOURNAL_NAME, state_dir_for
 
     found = _journal_for(path, journal, overlay, required=False)
