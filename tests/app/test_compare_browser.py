@@ -55,6 +55,10 @@ def test_two_grconvnet3_checkpoints_side_by_side(shared_data, jacquard_samples, 
             a, b = metrics_row(page, "grconvnet3"), metrics_row(page, SECOND)
             assert re.fullmatch(r"\d\.\d\d", a[-3]) and re.fullmatch(r"\d\.\d\d", b[-3]), (a, b)
             assert (a[-3], a[-2]) != (b[-3], b[-2]), (a, b)
+            buttons = page.locator(".mantine-Notification-closeButton")  # the software-WebGL notice
+            for i in range(buttons.count()):
+                buttons.nth(i).click()
+            page.wait_for_timeout(800)
             save_small_png(page_screenshot(page), shots_dir / "viewer-two-checkpoints.png")
     finally:
         rc = srv.stop()
