@@ -95,18 +95,35 @@ def width_range(maps: dict[str, np.ndarray]) -> float:
     return float(max(1.0, np.nanpercentile(w, 99)))
 
 
+def quality_range(maps_list) -> tuple[float, float]:
+    """The quality scale over some predictions' maps: [0, 1], stretched to the real minimum and
+    maximum where the values leave it (the heads are linear, so scores above 1 happen and are
+    drawn as what they are, not clipped to the top colour)."""
+    lo, hi = 0.0, 1.0
+    for maps in maps_list:
+        q = maps.get("quality")
+        if q is None or not np.isfinite(q).any():
+            continue
+        lo, hi = min(lo, float(np.nanmin(q))), max(hi, float(np.nanmax(q)))
+    return lo, hi
+
+
 def heatmap_rgba(maps: dict[str, np.ndarray], kind: str, *, cmap: str = "viridis",
-                 opacity: float = 0.6, width_max: float | None = None) -> npt.NDArray[np.uint8]:
+                 opacity: float = 0.6, width_max: float | None = None,
+                 quality_span: tuple[float, float] | None = None) -> npt.NDArray[np.uint8]:
     """One of a prediction's maps as an RGBA overlay ``(H, W, 4)``.
 
-    * ``quality``: ``cmap`` over [0, 1], alpha = opacity.
+    * ``quality``: ``cmap`` over ``quality_span`` (default :func:`quality_range` of this map:
+      [0, 1] or wider), alpha = opacity.
     * ``angle``: the cyclic table over pi, alpha = quality x opacity.
     * ``width``: ``cmap`` over [0, ``width_max``] pixels, alpha = quality x opacity.
     """
-    q = np.clip(np.nan_to_num(np.asarray(maps["quality"], dtype=np.float64)), 0.0, 1.0)
+    raw = np.nan_to_num(np.asarray(maps["quality"], dtype=np.float64))
+    q = np.clip(raw, 0.0, 1.0)
     opacity = float(np.clip(opacity, 0.0, 1.0))
     if kind == "quality":
-        rgb = colorize(q, cmap, 0.0, 1.0)
+        lo, hi = quality_span if quality_span is not None else quality_range([maps])
+        rgb = colorize(raw, cmap, lo, hi)
         alpha = np.full(q.shape, opacity)
     elif kind == "angle":
         rgb = colorize_angle(maps["angle"], cmap if cmap in CYCLIC else "twilight")

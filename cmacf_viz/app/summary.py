@@ -10,7 +10,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from cmacf_viz.core.metric import ImageVerdict
+from cmacf_viz.core.metric import ImageVerdict, reason_text
 from cmacf_viz.core.prediction import Prediction
 
 
@@ -18,8 +18,11 @@ def _fmt_ms(v: float | None) -> str:
     return "–" if v is None or not math.isfinite(v) else f"{v:.0f}"
 
 
-def metrics_markdown(verdicts: Mapping[str, ImageVerdict | str | None], models: Sequence[str]) -> str:
-    """Per-model table: success at each Jaccard threshold, best IoU, angle error, reason.
+def metrics_markdown(verdicts: Mapping[str, ImageVerdict | str | None], models: Sequence[str],
+                     threshold: float | None = None) -> str:
+    """Per-model table: success at each Jaccard threshold, best IoU, angle error, reason (at
+    ``threshold``, the one the panels' marks use, in bold; default the first), in the words of
+    :data:`~cmacf_viz.core.metric.REASON_TEXT`.
 
     A value that is a string is an error message (model failed); None means not computed yet."""
     ths: tuple[float, ...] = ()
@@ -29,7 +32,9 @@ def metrics_markdown(verdicts: Mapping[str, ImageVerdict | str | None], models: 
             break
     if not ths:
         ths = (0.25, 0.30, 0.35, 0.40)
-    head = "| model | " + " | ".join(f"@{t:.2f}" for t in ths) + " | best IoU | Δθ | reason |"
+    col = 0 if threshold is None else min(range(len(ths)), key=lambda j: abs(ths[j] - threshold))
+    head = ("| model | " + " | ".join(f"**@{t:.2f}**" if j == col else f"@{t:.2f}" for j, t in enumerate(ths))
+            + " | best IoU | Δθ | reason |")
     sep = "|---" * (len(ths) + 4) + "|"
     rows = [head, sep]
     for m in models:
@@ -37,7 +42,7 @@ def metrics_markdown(verdicts: Mapping[str, ImageVerdict | str | None], models: 
         if isinstance(v, ImageVerdict):
             marks = " | ".join("✓" if s else "✗" for s in v.success)
             ang = "–" if not math.isfinite(v.angle_error) else f"{np.rad2deg(v.angle_error):.0f}°"
-            rows.append(f"| {m} | {marks} | {v.best_iou:.2f} | {ang} | {v.reason} |")
+            rows.append(f"| {m} | {marks} | {v.best_iou:.2f} | {ang} | {reason_text(v.reasons[col])} |")
         elif isinstance(v, str):
             rows.append(f"| {m} | " + " | ".join("!" for _ in ths) + f" | – | – | error: {v[:60]} |")
         else:

@@ -8,10 +8,12 @@ every (prediction, GT) pair once and derives both sides from them, with the same
 and reason codes as the image metric, so that the image passes at ``top_n`` exactly when one of
 its first ``top_n`` predictions passes here (tested).
 
-The *match* of a prediction is the GT rectangle of highest IoU among the angle-compatible ones
-when any of those overlaps it, else the one of highest IoU regardless of angle (the pair that
-explains a failure), else none: the rule :class:`~cmacf_viz.core.metric.ImageVerdict` uses for
-its best pair, applied row by row. A GT rectangle's match is the prediction chosen the same way.
+The *match* of a prediction (``pred_match``) is the GT rectangle of highest IoU among the
+angle-compatible ones when any of those overlaps it, else the one of highest IoU regardless of
+angle, else none: the rule :class:`~cmacf_viz.core.metric.ImageVerdict` uses for its best pair,
+applied row by row. At a threshold where the reason is ``angle``, :meth:`GraspMatches.pred` shows
+instead the pair that overlaps by more than the threshold at the wrong angle, so the pair shown
+always explains the reason. A GT rectangle's match is the prediction chosen the same way.
 """
 
 from __future__ import annotations
@@ -92,6 +94,8 @@ class GraspMatches:
         """Prediction ``i``'s verdict at ``threshold``."""
         t = self.column(threshold)
         j = int(self.pred_match[i])
+        if self.reasons[i, t] == "angle":  # show the pair that overlaps enough, at the wrong angle
+            j = int(np.argmax(self.iou[i]))
         return Match("pred", i, j, float(self.iou[i, j]) if j >= 0 else 0.0,
                      float(self.angle_error[i, j]) if j >= 0 else float("nan"), bool(self.passes[i, t]),
                      str(self.reasons[i, t]), self.thresholds[t])
@@ -103,6 +107,8 @@ class GraspMatches:
             return _restrict(self, top_n).gt(j, threshold)
         t = self.column(threshold)
         i = int(self.gt_match[j])
+        if self.gt_reasons[j, t] == "angle":
+            i = int(np.argmax(self.iou[:, j]))
         return Match("gt", j, i, float(self.iou[i, j]) if i >= 0 else 0.0,
                      float(self.angle_error[i, j]) if i >= 0 else float("nan"), bool(self.gt_passes[j, t]),
                      str(self.gt_reasons[j, t]), self.thresholds[t])
