@@ -1,0 +1,103 @@
+"""``cmacf-viz eval`` throughput with 1 and 2 processes side by side, and the merge time.
+
+Datasets: the 13 real Jacquard samples (1024 px, ``../shared/data/jacquard-samples``) and a
+generated set of ``--scenes`` synthetic scenes (``cmacf-viz synth``, ``--size`` px; made once and
+reused from ``--cache``). For each, the same ``cmacf-viz eval`` command line runs as a fresh
+process (``--no-resume``, a new output folder): one process with all threads, one process with
+one thread, and ``--workers 2`` (two ranks, gloo, one thread each, exactly what
+``torchrun --nproc-per-node 2`` runs). samples/s is over the command's whole wall time (start-up,
+model load, evaluation, merge, writing); ``merge`` is rank 0 reading and checking every part,
+``write`` the parquet/CSV/summary/plot. The rows of the 2-process run are checked to equal the
+1-process run's.
+
+    nice .venv/bin/python bench/bench_eval.py [--model ggcnn] [--scenes 1000] [--size 128]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pyarrow.parquet as pq
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared" / "data" / "jacquard-samples"
+CLI = [sys.executable, "-m", "cmacf_viz.cli"]
+
+
+def synth_set(cache: Path, scenes: int, size: int) -> Path:
+    d = cache / f"synth-{scenes}-{size}"
+    manifest = d / "synth.json"
+    if manifest.is_file() and json.loads(manifest.read_text()).get("scenes") == scenes:
+        return d
+    t0 = time.perf_counter()
+    subprocess.run([*CLI, "synth", str(d), "--scenes", str(scenes), "--seed", "0", "--size", str(size),
+                    "--workers", "2", "--quiet"], check=True)
+    print(f"generated {scenes} scenes at {size} px in {time.perf_counter() - t0:.0f} s -> {d}")
+    return d
+
+
+def run_eval(data: Path, out: Path, model: str, extra: list[str], threads: int) -> dict[str, float]:
+    env = {**os.environ, "OMP_NUM_THREADS": str(threads), "XDG_DATA_HOME": str(out.parent / "xdg")}
+    cmd = [*CLI, "eval", "--model", model, "--data", str(data), "--out", str(out), "--no-progress",
+           "--no-resume", "--threads", str(threads), *extra]
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise SystemExit(f"eval failed: {' '.join(cmd)}\n{proc.stderr[-3000:]}")
+    run = json.loads((out / "eval_run.json").read_text())
+    n = json.loads((out / "summary.json").read_text())["samples"]
+    return {"samples": n, "wall_s": wall, "per_s": n / wall, "merge_s": run["merge_s"], "write_s": run["write_s"]}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--model", default="ggcnn")
+    ap.add_argument("--scenes", type=int, default=1000)
+    ap.add_argument("--size", type=int, default=128)
+    ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "cmacf-bench-eval")
+    ap.add_argument("--cores", type=int, default=os.cpu_count() or 1)
+    args = ap.parse_args()
+    sets = []
+    if SHARED.is_dir():
+        sets.append(("real Jacquard (13, 1024 px)", SHARED))
+    else:
+        print(f"(skipping the real samples: {SHARED} not present)")
+    sets.append((f"synthetic ({args.scenes}, {args.size} px)", synth_set(args.cache, args.scenes, args.size)))
+    configs = [("1 process", [], args.cores), ("1 process, 1 thread", [], 1),
+               ("2 processes (--workers 2)", ["--workers", "2"], 1)]
+    try:
+        load = os.getloadavg()[0]
+    except OSError:
+        load = float("nan")
+    print(f"model {args.model}; {args.cores} cores; load average {load:.1f} at start")
+    print(f"{'dataset':32s} {'run':28s} {'samples':>7s} {'wall s':>8s} {'samples/s':>10s} {'merge s':>8s} {'write s':>8s}")
+    with tempfile.TemporaryDirectory(prefix="bench-eval-") as tmp:
+        for name, data in sets:
+            figures = {}
+            for run, extra, threads in configs:
+                out = Path(tmp) / f"{len(figures)}-{data.name}"
+                f = run_eval(data, out, args.model, [*extra, "--part-size", "16"], threads)
+                figures[run] = (f, out)
+                print(f"{name:32s} {run:28s} {f['samples']:7.0f} {f['wall_s']:8.1f} {f['per_s']:10.2f} "
+                      f"{f['merge_s']:8.3f} {f['write_s']:8.2f}", flush=True)
+            (one, out1), (two, out2) = figures["1 process"], figures["2 processes (--workers 2)"]
+            same = pq.read_table(out1 / "per_sample.parquet").equals(pq.read_table(out2 / "per_sample.parquet"))
+            print(f"{name:32s} 2 processes / 1 process: {two['per_s'] / one['per_s']:.2f}x samples/s; "
+                  f"2 processes / 1 process 1 thread: {two['per_s'] / figures['1 process, 1 thread'][0]['per_s']:.2f}x; "
+                  f"rows identical: {'yes' if same else 'NO'}")
+    try:
+        print(f"load average {os.getloadavg()[0]:.1f} at the end")
+    except OSError:
+        pass
+
+
+if __name__ == "__main__":
+    main()
