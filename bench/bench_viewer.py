@@ -18,6 +18,7 @@ Targets (issue 6, this 2-core CPU): warm <= 300 ms, cold <= 1.5 s for five model
 
     .venv/bin/python bench/bench_viewer.py [--models cmacf,grconvnet3,ggcnn,se-resunet,tf-grasp]
         [--samples 4] [--size 224] [--watch-seconds 12] [--threads 2]
+        [--data demo --data ../shared/data/jacquard-samples]   # several datasets, side by side
 """
 
 from __future__ import annotations
@@ -81,14 +82,30 @@ def until_shown(page, text: str, timeout: float) -> tuple[float, float]:
     return (seen - pressed) / 1e3, (frame - pressed) / 1e3
 
 
-def latency(args: argparse.Namespace, tmp: Path) -> dict[str, list]:
-    """On the bundled demo set (240 x 240 Jacquard-layout scenes), as ``cmacf-viz serve`` opens it."""
+def dataset_label(data: str | None) -> str:
+    """How a ``--data`` value is named in the output: the demo set or its folder's name, with
+    the image size of its first sample."""
+    from cmacf_viz.data.open import open_dataset
+    from cmacf_viz.data.synth import demo_path
+
+    path = demo_path() if data in (None, "demo") else Path(data)
+    ds = open_dataset(path)
+    h, w = ds.load(0).shape
+    return f"{'demo' if data in (None, 'demo') else path.name} ({len(ds)} samples, {w}x{h})"
+
+
+def latency(args: argparse.Namespace, tmp: Path, data: str | None = None) -> dict[str, list]:
+    """On ``data`` (a dataset path; None or "demo": the bundled demo set, 240 x 240
+    Jacquard-layout scenes), as ``cmacf-viz serve --data`` opens it."""
     from cmacf_viz.data.open import open_dataset
     from cmacf_viz.data.synth import demo_path
 
     models = args.models.split(",")
-    stems = open_dataset(demo_path()).ids[: args.samples]
+    demo = data in (None, "demo")
+    stems = open_dataset(demo_path() if demo else Path(data)).ids[: args.samples]
     cli = ["--no-record", "--threads", str(args.threads)]
+    if not demo:
+        cli += ["--data", str(data)]
     for m in models:
         cli += ["--model", m]
     srv = ServerProcess(cli, env={"OMP_NUM_THREADS": str(args.threads), "XDG_DATA_HOME": str(tmp / "xdg")})
@@ -291,24 +308,42 @@ def main() -> None:
     ap.add_argument("--rate", type=float, default=8.0, help="frames written per second in the watch test")
     ap.add_argument("--skip-watch", action="store_true")
     ap.add_argument("--verbose", action="store_true")
+    ap.add_argument("--data", action="append", default=None, metavar="PATH",
+                    help="dataset to step through (repeat for several, side by side in one run; 'demo' = the "
+                         "bundled demo set, the default)")
     args = ap.parse_args()
+    datasets = args.data or ["demo"]
     with tempfile.TemporaryDirectory() as td:
         tmp = Path(td)
-        res = latency(args, tmp)
         n = len(args.models.split(","))
-        med = {k: statistics.median(v) * 1e3 for k, v in res.items() if k in ("cold", "warm") and v}
-        print(f"models ({n}): {args.models}; demo set (240x240); watch frames {args.size}x{args.size}; "
-              f"server torch threads {args.threads}")
-        for k in ("cold", "warm"):
-            vals = ", ".join(f"{v * 1e3:.0f}" for v in res[k])
-            target = 1500 if k == "cold" else 300
-            print(f"{k:5s}: median {med.get(k, float('nan')):7.0f} ms  (target <= {target} ms)  runs: {vals}")
-            if res[f"{k}_frame"]:
-                print(f"       to the next frame: median {statistics.median(res[f'{k}_frame']) * 1e3:7.0f} ms")
-        if "cold" in med and "warm" in med:
-            print(f"cold / warm = {med['cold'] / med['warm']:.1f}x")
-        stage_text = re.sub(r"\s+", " ", res.get("stages", [""])[0])
-        print(f"last sample's stages (ms): {stage_text}")
+        print(f"models ({n}): {args.models}; watch frames {args.size}x{args.size}; server torch threads {args.threads}")
+        summary_rows = []
+        for data in datasets:
+            label = dataset_label(data)
+            res = latency(args, tmp, data)
+            med = {k: statistics.median(v) * 1e3 for k, v in res.items() if k in ("cold", "warm") and v}
+            frame = {k: statistics.median(res[f"{k}_frame"]) * 1e3 for k in ("cold", "warm") if res[f"{k}_frame"]}
+            print(f"--- {label}")
+            for k in ("cold", "warm"):
+                vals = ", ".join(f"{v * 1e3:.0f}" for v in res[k])
+                target = 1500 if k == "cold" else 300
+                print(f"{k:5s}: median {med.get(k, float('nan')):7.0f} ms  (target <= {target} ms)  runs: {vals}")
+                if k in frame:
+                    print(f"       to the next frame: median {frame[k]:7.0f} ms")
+            if "cold" in med and "warm" in med:
+                print(f"cold / warm = {med['cold'] / med['warm']:.1f}x")
+            stage_text = re.sub(r"\s+", " ", res.get("stages", [""])[0])
+            print(f"last sample's stages (ms): {stage_text}")
+            summary_rows.append((label, med, frame))
+        if len(summary_rows) > 1:
+            base = summary_rows[0]
+            print(f"\nside by side (medians, ms; ratio to {base[0]}):")
+            print(f"{'dataset':44s} {'cold':>7s} {'frame':>7s} {'warm':>7s} {'frame':>7s} {'cold x':>7s} {'warm x':>7s}")
+            for label, med, frame in summary_rows:
+                ratio = {k: med.get(k, float("nan")) / base[1].get(k, float("nan")) for k in ("cold", "warm")}
+                print(f"{label:44s} {med.get('cold', float('nan')):7.0f} {frame.get('cold', float('nan')):7.0f} "
+                      f"{med.get('warm', float('nan')):7.0f} {frame.get('warm', float('nan')):7.0f} "
+                      f"{ratio['cold']:7.2f} {ratio['warm']:7.2f}")
         if not args.skip_watch:
             fps, frames, wrote = watch_fps(args, tmp)
             print(f"watch: {fps:.2f} fps shown in the browser with cmacf alone ({frames} frames; writer "

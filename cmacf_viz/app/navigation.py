@@ -37,7 +37,7 @@ MODES = ("2D panels", "3D cloud")
 #: Edit handles are drawn this many screen pixels across at any zoom (at least 10, issue 15).
 HANDLE_SCREEN_PX = 14.0
 #: A 2D camera whose view direction is further than this from straight down is snapped back.
-FACE_ON_TOLERANCE_RAD = math.radians(0.5)
+FACE_ON_TOLERANCE_RAD = math.radians(2.0)
 #: The 3D mode looks at the cloud from this far off the optical axis.
 ORBIT_TILT_RAD = math.radians(40.0)
 

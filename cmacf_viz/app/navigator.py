@@ -41,6 +41,7 @@ class Navigator:
         self.mode = "2d"
         self._lock = threading.Lock()
         self._script_mode: str | None = None
+        self._settled = False  # True once the browser reported the face-on pose we set
         self._max_side = textures.SIDE_BUCKETS[-1]
         gui = session.gui
         with gui.add_folder("View"):
@@ -72,6 +73,7 @@ class Navigator:
             traceback.print_exc()
 
     def _set_camera(self, pos, look) -> None:
+        self._settled = False
         cam = self.client.camera
         cam.fov = self.fov
         cam.position = pos
@@ -185,7 +187,14 @@ class Navigator:
             pos, look = np.asarray(cam.position, dtype=np.float64), np.asarray(cam.look_at, dtype=np.float64)
             if self.mode != "2d":
                 return
-            if navigation.face_on_error(pos, look) > navigation.FACE_ON_TOLERANCE_RAD:
+            off_axis = navigation.face_on_error(pos, look) > navigation.FACE_ON_TOLERANCE_RAD
+            if not self._settled:
+                # The pose we set has not reached the browser yet (its first reports are the
+                # default view): snapping that would undo our own framing.
+                if off_axis:
+                    return
+                self._settled = True
+            if off_axis:
                 p, t = navigation.face_on(pos, look)
                 self._set_camera(p, t)
                 pos = np.asarray(p)

@@ -92,8 +92,10 @@ def test_viewer_in_chromium(served, shots_dir: Path) -> None:
         wait_text(page, "3D centre (", timeout=30)
         highlighted = wait_changed(page, restored)
         assert changed_fraction(restored, highlighted) > 0.0005
-        # Orbit the camera to see the cloud and the gripper in 3D.
-        cx, cy = screen_of(page, "cloud", (120.0, 120.0))
+        # The 3D mode (V) shows the cloud alone; a drag there orbits it.
+        page.keyboard.press("v")
+        page.wait_for_timeout(1500)
+        cx, cy = page.viewport_size["width"] * 0.35, page.viewport_size["height"] * 0.5
         page.mouse.move(cx, cy)
         page.mouse.down()
         page.mouse.move(cx + 60, cy - 90, steps=8)
