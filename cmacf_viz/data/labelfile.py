@@ -479,8 +479,11 @@ def bad_line_warning(path: Path, line: int, message: str, index: int) -> str:
     return f"{path}:{line}: {message}{BAD_LINE_MARK}{index})"
 
 
+_SURROGATE = re.compile("[\udc80-\udcff]")
+
+
 def _not_utf8(path: Path, line_no: int, body: str) -> None:
-    if any("\udc80" <= ch <= "\udcff" for ch in body):
+    if not body.isascii() and _SURROGATE.search(body):  # decode_text's escapes of non-UTF-8 bytes
         raise LabelParseError(path, "not UTF-8 text", line_no)
 
 
