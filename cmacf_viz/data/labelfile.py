@@ -492,23 +492,27 @@ def _parse_cornell(path: Path, raw: list[str], warnings: list[str]) -> list[_Chu
     chunks: list[_Chunk] = []
     group: list[str] = []
     points: list[list[float]] = []
-    error: LabelParseError | None = None
+    errors: list[LabelParseError] = []  # of the rectangle being read: every bad line is named
     first = n = 0
 
-    def incomplete(why: str) -> None:
+    def bad(incomplete: str | None = None, suffix: str = "") -> None:
+        """One unparsable entry for ``group``: the first bad line's message, the other bad lines
+        with their numbers, then why the rectangle is incomplete (if it is)."""
         nonlocal n
-        msg = f"incomplete rectangle: {len(group)} of 4 corner lines{why} (a rectangle is 4 lines 'x y')"
-        if error is not None:
-            msg = f"{error.message}; {msg}"
-        chunks.append(_bad_entry(path, n, first, group, error.line if error else first, msg, warnings))
+        parts = [errors[0].message, *(f"line {e.line}: {e.message}" for e in errors[1:])] if errors else []
+        if incomplete:
+            parts.append(f"incomplete rectangle: {len(group)} of 4 corner lines {incomplete} "
+                         "(a rectangle is 4 lines 'x y')")
+        line = (errors[0].line or first) if errors else first
+        chunks.append(_bad_entry(path, n, first, group, line, "; ".join(parts) + suffix, warnings))
         n += 1
 
     for no, line in enumerate(raw, start=1):
         body = _content(line).strip()
         if not body:
             if group:
-                incomplete(f" before the blank line {no}")
-                group, points, error = [], [], None
+                bad(incomplete=f"before the blank line {no}")
+                group, points, errors = [], [], []
             chunks.append(_Chunk((line,)))
             continue
         if not group:
@@ -518,19 +522,18 @@ def _parse_cornell(path: Path, raw: list[str], warnings: list[str]) -> list[_Chu
             _not_utf8(path, no, body)
             points.append(_numbers(path, no, body.split(), 2, "x y"))
         except LabelParseError as exc:
-            error = error or exc
+            errors.append(exc)
         if len(group) == 4:
-            if error is not None:
-                chunks.append(_bad_entry(path, n, first, group, error.line or first,
-                                         f"{error.message} (in the rectangle of lines {first}-{no})", warnings))
+            if errors:
+                bad(suffix=f" (in the rectangle of lines {first}-{no})")
             else:
                 corners = np.asarray(points, dtype=np.float64)
                 grasp = corners_to_grasps(corners[None])[0]
                 chunks.append(_entry(path, n, grasp, first, group, warnings, corners))
-            n += 1
-            group, points, error = [], [], None
+                n += 1
+            group, points, errors = [], [], []
     if group:
-        incomplete(" at the end of the file")
+        bad(incomplete="at the end of the file")
     return chunks
 
 

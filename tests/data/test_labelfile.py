@@ -198,6 +198,7 @@ def test_bad_label_file(fmt: str, text: str, line: int | None, needle: str, tmp_
         ("cornell", "1 2\n3 4 5\n5 6\n7 8\n", [(2, 0, "expected 2 fields")], 0),
         ("cornell", "1 2\nfoo bar\n5 6\n7 8\n0 0\n4 0\n4 2\n0 2\n", [(2, 0, "not a number")], 1),
         ("cornell", "1 2\n\n0 0\n4 0\n4 2\n0 2\n", [(1, 0, "before the blank line 2")], 1),
+        ("cornell", "1 2\nx\n5 6 7\n7 8\n0 0\n4 0\n4 2\n0 2\n", [(2, 0, "; line 3: expected 2 fields")], 1),
         ("cornell", "0 0\n4 0\nx\n0 2\n0 0\n4 0\n4 2\n0 2\n1 1\n",
          [(3, 0, "expected 2 fields"), (9, 2, "incomplete rectangle: 1 of 4")], 1),
         ("jacquard", "1;2;3;4\r\n", [(1, 0, "expected 5 fields")], 0),
