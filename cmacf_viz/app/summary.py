@@ -90,6 +90,15 @@ def samples_markdown(order: Sequence[int], position: int, ids: Sequence[str], mo
     return "\n".join(rows) + f"\n\n{position + 1} of {len(order)} shown · best IoU per model"
 
 
+def warnings_note(warnings: Sequence[str], limit: int = 3) -> str:
+    """The sample's first warnings for the status line (each names file and line: a label line
+    that does not parse, a NaN rectangle, a decoder warning), and how many more there are."""
+    shown = list(warnings[:limit])
+    if len(warnings) > limit:
+        shown.append(f"… and {len(warnings) - limit} more warnings")
+    return "\n\n".join(shown)
+
+
 def status_markdown(index: int, total: int, sample_id: str, ready: int, n_models: int,
                     note: str = "") -> str:
     """The line tests and the benchmark wait for: it is updated only after the scene messages

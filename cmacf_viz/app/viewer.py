@@ -389,7 +389,6 @@ class ClientSession:
         self.depth_fill: float | None = None
         self._panel_nodes: dict[str, set[str]] = {}
         self._score_labels: dict[str, dict] = {}  # model -> label handles, updated in place
-        self._gt_labels: dict = {}  # GT jaw-count labels (gtdisplay.draw_gt), updated in place
         self._syncing = False
         self._layout_key: tuple | None = None
         self.order: list[int] = []
@@ -683,7 +682,6 @@ class ClientSession:
         self._shown.clear()
         self._panel_nodes.clear()
         self._score_labels.clear()
-        self._gt_labels.clear()
         self.verdict_ui.forget_layout()
         self.panels = layout.grid_layout(self.view.models, sample.shape, with_depth=sample.depth is not None,
                                          with_cloud=sample.depth is not None,
@@ -790,12 +788,9 @@ class ClientSession:
         gt = self.panel("gt")
         if gt is None:
             return
-        self._node("gt", "/panels/gt/rects")
         matched = self._matched_gt_rows(sample) if self.view.gt_mode == "matched" else []
-        _, self._gt_labels = gtdisplay.draw_gt(self.scene, "/panels/gt", sample.grasps, gt.plane, layout.GT_COLOR,
-                                               mode=self.view.gt_mode, matched=matched, visible=self.view.show_gt,
-                                               labels=self._gt_labels)
-        self._panel_nodes.setdefault("gt", set()).update(self._gt_labels)
+        gtdisplay.draw_gt(self.scene, self._node("gt", "/panels/gt/rects"), sample.grasps, gt.plane, layout.GT_COLOR,
+                          mode=self.view.gt_mode, matched=matched, visible=self.view.show_gt)
 
     def _draw_gt_grippers(self, sample: Sample) -> None:
         """GT grippers in 3D: all of them for few rectangles, else those the models matched."""
@@ -922,7 +917,6 @@ class ClientSession:
         for m in self.view.models:
             err = self.app.prediction_error(sample.id, m)
             verdicts[m] = err if err is not None else self.app.verdict(sample, m)
-        notes = [w for w in sample.warnings[:3]]
         self.metrics_md.content = summary.metrics_markdown(verdicts, self.view.models, threshold=self.view.threshold)
         self.verdict_ui.refresh()
         self.latency_md.content = summary.latency_markdown(
@@ -931,7 +925,7 @@ class ClientSession:
             self.view.models)
         self._refresh_samples_table()
         self.status.content = summary.status_markdown(self.view.index, len(self.app.store), sample.id, ready,
-                                                      len(self.view.models), "\n\n".join(notes))
+                                                      len(self.view.models), summary.warnings_note(sample.warnings))
 
     def _refresh_samples_table(self) -> None:
         pos = self.order.index(self.view.index) if self.view.index in self.order else 0

@@ -93,3 +93,11 @@ def test_findings_markdown_lists_and_counts() -> None:
     assert md.startswith("**⚠ 2 label lines that do not parse**")
     assert "`0_ab_grasps.txt:2` expected 5 fields" in md and "`0_ab_grasps.txt:3`" in md
     assert findings_markdown([]) == ""
+
+
+def test_status_note_counts_what_it_leaves_out() -> None:
+    from cmacf_viz.app.summary import warnings_note
+
+    ws = [f"/d/f.txt:{k}: bad" for k in range(1, 6)]
+    assert warnings_note(ws) == "/d/f.txt:1: bad\n\n/d/f.txt:2: bad\n\n/d/f.txt:3: bad\n\n… and 2 more warnings"
+    assert warnings_note(ws[:2]) == "/d/f.txt:1: bad\n\n/d/f.txt:2: bad" and warnings_note([]) == ""
