@@ -19,6 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from cmacf_viz.app.table import Column, TableModel, fmt_float, fmt_int
+from cmacf_viz.core.metric import reason_text
 from cmacf_viz.labels import triage
 
 SUSPECT_KINDS = ("confident-miss", "gt-unreached", "lint")
@@ -143,7 +144,7 @@ class TriageTable:
             key = m.label
             cols += [Column(f"iou:{key}", f"IoU {key}", np.where(m.has, m.best_iou, np.nan), fmt_float(2)),
                      Column(f"dtheta:{key}", f"Δθ {key}", np.where(m.has, m.dtheta, np.nan), fmt_float(0, "°")),
-                     Column(f"reason:{key}", f"reason {key}", np.where(m.has, m.reason, "")),
+                     Column(f"reason:{key}", f"reason {key}", np.where(m.has, m.reason, ""), _fmt_reason),
                      Column(f"pass:{key}", f"pass {key}", np.where(m.has, m.success.astype(float), np.nan),
                             _fmt_pass),
                      Column(f"score:{key}", f"score {key}", np.where(m.has, m.top_score, np.nan), fmt_float(2))]
@@ -277,8 +278,13 @@ class TriageTable:
             if m.has[row]:
                 mark = "✓" if m.success[row] else "✗"
                 ang = "–" if not math.isfinite(m.dtheta[row]) else f"{m.dtheta[row]:.0f}°"
-                bits.append(f"{m.label} {mark} {m.reason[row]} {m.best_iou[row]:.2f} Δθ {ang}")
+                bits.append(f"{m.label} {mark} {reason_text(m.reason[row])} {m.best_iou[row]:.2f} Δθ {ang}")
         return " · ".join(bits)
+
+
+def _fmt_reason(v: object) -> str:
+    """Reason codes stay the values (filters, sorting); rows show their words (REASON_TEXT)."""
+    return reason_text(str(v)) if v else ""
 
 
 def _fmt_pass(v: object) -> str:

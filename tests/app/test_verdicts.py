@@ -195,3 +195,12 @@ def test_label_edit_recomputes_the_per_grasp_verdicts(tab) -> None:
     app.labels_changed(0, moved)  # the GT now sits where rank 2 is
     assert s._score_labels["fixed"]["/panels/model/fixed/scores/1"].text == "✓ 2: 0.60"
     assert app.grasp_matches(moved, "fixed").pred(1, 0.25).passed
+
+
+def test_triage_rows_show_the_reason_words() -> None:
+    """The results/triage table keeps codes as values (filters, sort) and shows the words."""
+    from cmacf_viz.app.triage_table import _fmt_reason
+    from cmacf_viz.core.metric import REASON_TEXT
+
+    assert [_fmt_reason(c) for c in REASON_TEXT] == list(REASON_TEXT.values())
+    assert _fmt_reason("") == ""
