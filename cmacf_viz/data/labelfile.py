@@ -245,6 +245,7 @@ class LabelFile:
         out: list[list[str]] = []
         is_entry: list[bool] = []
         template: tuple[str, ...] | None = None
+        open_tail = False  # the last kept entry is an incomplete Cornell rectangle, kept as it is
         for chunk in self.chunks:
             e = chunk.entry
             if e is None:
@@ -254,6 +255,7 @@ class LabelFile:
             template = chunk.lines
             if e.index in delete:
                 continue
+            open_tail = self.format == "cornell" and e.error is not None and e.n_lines < 4 and e.index not in replace
             if e.index in replace:
                 g = _checked_grasp(replace[e.index], f"replace[{e.index}]")
                 if e.valid and np.array_equal(g, e.grasp):
@@ -267,6 +269,8 @@ class LabelFile:
         if new_rows:
             pos = max((k + 1 for k, ent in enumerate(is_entry) if ent), default=len(out))
             added = [_restyle(self._format_lines(g), template, self.newline) for g in new_rows]
+            if open_tail:  # a blank line closes it, or the new corners would complete it
+                added.insert(0, [self.newline])
             before = [ln for chunk_lines in out[:pos] for ln in chunk_lines]
             after_lines = [ln for chunk_lines in out[pos:] for ln in chunk_lines]
             if not after_lines and before and not _terminator(before[-1]):

@@ -236,6 +236,10 @@ def test_bad_line_survives_edits_and_can_be_fixed(tmp_path: Path) -> None:
     cl = LabelFile.parse("0 0\n4 0\n4 2\n0 2\n1 1\n2 2", tmp_path / "pcd0001cpos.txt", "cornell")
     g = parse_entry_text("cornell", "10 10\n20 10\n20 14\n10 14")
     assert cl.with_changes(replace={1: g}).render() == "0 0\n4 0\n4 2\n0 2\n10 10\n20 10\n20 14\n10 14"
+    # A rectangle appended after a cut-short one must not complete it: a blank line closes it.
+    added = cl.with_changes(append=[[10.0, 10.0, 0.0, 4.0, 2.0]])
+    assert added.render().startswith("0 0\n4 0\n4 2\n0 2\n1 1\n2 2\n\n")
+    assert added.n_valid == 2 and [f.line for f in added.findings] == [5]
     for bad in ("1;2;3", "1;2;3;4;0", "", "1;2;3;4;5\n1;2;3;4;5"):
         with pytest.raises(LabelParseError):
             parse_entry_text("jacquard", bad)
