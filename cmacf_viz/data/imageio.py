@@ -87,7 +87,11 @@ def _captured_stderr() -> Iterator[list[str]]:
             sys.stderr.flush()
         os.ftruncate(_capture_fd, 0)
         os.lseek(_capture_fd, 0, os.SEEK_SET)
-        saved = os.dup(2)
+        try:
+            saved = os.dup(2)
+        except OSError:  # no fd 2 at all (a daemon): nothing can leak, decode as is
+            yield lines
+            return
         os.dup2(_capture_fd, 2)
         try:
             yield lines
