@@ -70,7 +70,7 @@ def register(app: typer.Typer) -> None:
     def replay(
         file: Annotated[Path, typer.Argument(help="A .rrd recording.")],
         web: Annotated[bool | None, typer.Option("--web/--native", help="Force the web or the native viewer (default: native where a display exists).")] = None,
-        port: Annotated[int, typer.Option("--port", help="gRPC port the viewer serves the file on.")] = 9876,
+        port: Annotated[int, typer.Option("--port", help="Port the recording is served on to the viewer (HTTP for the web viewer).")] = 9876,
         web_port: Annotated[int, typer.Option("--web-port", help="HTTP port of the web viewer.")] = 9090,
         bind: Annotated[str, typer.Option("--bind", help="Address to listen on (loopback by default).")] = "127.0.0.1",
     ) -> None:

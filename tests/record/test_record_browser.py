@@ -55,6 +55,17 @@ def _cell_of(mask: np.ndarray, grid_h: int, width: int) -> tuple[int, int] | Non
     return int(np.median(ys) >= grid_h / 2), int(np.median(xs) >= width / 2)
 
 
+def _cells_with(mask: np.ndarray, grid_h: int, width: int, min_px: int = 60) -> set[tuple[int, int]]:
+    """The 2x2 grid cells in which ``mask`` has at least ``min_px`` pixels."""
+    out = set()
+    for r in (0, 1):
+        for c in (0, 1):
+            cell = mask[r * grid_h // 2:(r + 1) * grid_h // 2, c * width // 2:(c + 1) * width // 2]
+            if int(cell.sum()) >= min_px:
+                out.add((r, c))
+    return out
+
+
 def test_recording_in_the_web_viewer(tmp_path, jacquard_samples, shots_dir):
     from PIL import Image
     from playwright.sync_api import sync_playwright
@@ -88,7 +99,7 @@ def test_recording_in_the_web_viewer(tmp_path, jacquard_samples, shots_dir):
                         raise
                     time.sleep(1)
             cells: dict[str, tuple[int, int] | None] = {}
-            shot, gt, photo = b"", None, 0.0
+            shot, gt, photo = b"", set(), 0.0
             grid_h = int(VIEWPORT["height"] * 0.55)  # the grid takes the top 3/5 of the layout
             while time.monotonic() < deadline:
                 page.wait_for_timeout(4000)
@@ -102,8 +113,9 @@ def test_recording_in_the_web_viewer(tmp_path, jacquard_samples, shots_dir):
                     cells[m] = _cell_of(np.abs(img - colour).max(axis=2) <= 14, grid_h, img.shape[1])
                 grid = img[:grid_h]
                 photo = np.all((grid >= 150) & (grid <= 225), axis=2).mean()  # the grey Jacquard frames
-                gt = _cell_of(np.abs(grid - np.array(GT_COLOR)).max(axis=2) <= 14, grid_h, img.shape[1])
-                if all(cells.values()) and gt == (0, 0) and photo > 0.05:
+                # GT in its own view and, as its own entity, in every model's view
+                gt = _cells_with(np.abs(grid - np.array(GT_COLOR)).max(axis=2) <= 14, grid_h, img.shape[1])
+                if all(cells.values()) and gt == {(0, 0), (0, 1), (1, 0), (1, 1)} and photo > 0.05:
                     break
             browser.close()
     finally:
@@ -113,6 +125,12 @@ def test_recording_in_the_web_viewer(tmp_path, jacquard_samples, shots_dir):
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_bytes(shot)
     assert all(cells.values()), f"model rectangles not found on screen: {cells}"
-    assert gt == (0, 0) and photo > 0.05, f"GT view or frames not drawn (GT cell {gt}, photo share {photo:.3f})"
+    assert gt == {(0, 0), (0, 1), (1, 0), (1, 1)} and photo > 0.05, \
+        f"GT not drawn in the GT view and every model view, or frames missing (GT cells {gt}, photo share {photo:.3f})"
+    # No "latency" badge in the top bar right of the "Software rasterizer" note: the file is
+    # loaded as a file, not streamed as live data whose age the viewer would show as latency
+    # (that badge read e.g. "124.3 s latency" here before; the strip is blank without it).
+    top = np.asarray(Image.open(io.BytesIO(shot)).convert("RGB")).astype(np.int16)[6:30, 220:430]
+    assert (top.max(axis=2) < 180).mean() < 0.002, "a latency badge is shown in the top bar"
     # GT + 3 models in a 2x2 grid: GT top-left, then the models in reading order
     assert [cells[m] for m in MODELS] == [(0, 1), (1, 0), (1, 1)]

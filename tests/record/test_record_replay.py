@@ -18,11 +18,36 @@ def test_web_plan_is_loopback_and_offline(tmp_path):
     cmd = plan.command
     assert Path(cmd[0]).name == "rerun" and Path(cmd[0]).is_file()
     assert cmd[cmd.index("--bind") + 1] == "127.0.0.1"
-    assert cmd[cmd.index("--web-viewer-port") + 1] == "9091" and cmd[cmd.index("--port") + 1] == "9877"
-    assert cmd[cmd.index("--renderer") + 1] == "webgl" and "--web-viewer" in cmd and cmd[-1] == str(f)
-    assert plan.url == "http://127.0.0.1:9091/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9877%2Fproxy"
+    assert cmd[cmd.index("--web-viewer-port") + 1] == "9091"
+    # the viewer loads the file over HTTP (not streamed through the gRPC proxy, which made the
+    # viewer take a replay for live data and show its age as a "latency" badge)
+    assert cmd[cmd.index("--renderer") + 1] == "webgl" and "--web-viewer" in cmd
+    assert cmd[-1] == "http://127.0.0.1:9877/r.rrd" and "/proxy" not in plan.url
+    assert plan.url == "http://127.0.0.1:9091/?url=http%3A%2F%2F127.0.0.1%3A9877%2Fr.rrd"
     query = urllib.parse.parse_qs(urllib.parse.urlparse(plan.url).query)
-    assert query["url"] == ["rerun+http://127.0.0.1:9877/proxy"]
+    assert query["url"] == ["http://127.0.0.1:9877/r.rrd"]
+    assert plan.serve == (f, "127.0.0.1", 9877)
+
+
+def test_the_file_server_serves_only_the_recording(tmp_path):
+    import urllib.error
+    import urllib.request
+
+    f = tmp_path / "a b.rrd"
+    f.write_bytes(b"RRF2 recording bytes")
+    (tmp_path / "secret.txt").write_text("no")
+    srv = rp.RecordingServer(f, "127.0.0.1", 0, "http://127.0.0.1:9090").start()
+    try:
+        port = srv.server_address[1]
+        with urllib.request.urlopen(rp.file_url(f, port)) as r:
+            assert r.read() == f.read_bytes()
+            assert r.headers["Access-Control-Allow-Origin"] == "http://127.0.0.1:9090"
+        for other in ("secret.txt", "../secret.txt", ""):
+            with pytest.raises(urllib.error.HTTPError) as e:
+                urllib.request.urlopen(f"http://127.0.0.1:{port}/{other}")
+            assert e.value.code == 404
+    finally:
+        srv.close()
 
 
 def test_native_where_a_display_exists(tmp_path):
