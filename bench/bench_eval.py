@@ -8,7 +8,8 @@ one thread, and ``--workers 2`` (two ranks, gloo, one thread each, exactly what
 ``torchrun --nproc-per-node 2`` runs). samples/s is over the command's whole wall time (start-up,
 model load, evaluation, merge, writing); ``merge`` is rank 0 reading and checking every part,
 ``write`` the parquet/CSV/summary/plot. The rows of the 2-process run are checked to equal the
-1-process run's.
+1-process run's. Last, merge and read at Jacquard scale (``--rows``, 55,000): the synthetic
+run's rows repeated as parts, merged as rank 0 merges, read back with ``read_results``.
 
     nice .venv/bin/python bench/bench_eval.py [--model ggcnn] [--scenes 1000] [--size 128]
 """
@@ -57,6 +58,49 @@ def run_eval(data: Path, out: Path, model: str, extra: list[str], threads: int) 
     return {"samples": n, "wall_s": wall, "per_s": n / wall, "merge_s": run["merge_s"], "write_s": run["write_s"]}
 
 
+def bench_scale(out: Path, rows_wanted: int, tmp: Path) -> dict[str, float]:
+    """Merge and read at Jacquard scale: the rows of a finished run repeated (new ids and
+    indices) to ``rows_wanted``, written as parts of 64, then merged exactly as rank 0 merges
+    (read + check every part, results rows, sort, parquet) and read back with read_results."""
+    import dataclasses
+
+    from cmacf_viz.core.modelspec import ModelSpec
+    from cmacf_viz.pipeline.eval_outputs import result_columns, results_table
+    from cmacf_viz.pipeline.eval_parts import Part, part_ranges, read_part, write_part
+    from cmacf_viz.pipeline.eval_shards import EvalInstance, EvalJob, Unit, merge_unit
+    from cmacf_viz.results import read_results, sort_table, write_table
+
+    unit_dir = next((out / ".parts").iterdir())
+    base = []
+    for f in sorted(unit_dir.glob("part_*.json")):
+        p = int(f.stem.split("_")[1])
+        doc = json.loads(f.read_text())
+        base.extend(read_part(unit_dir, doc["key"], p, doc["indices"]).rows)
+    rows = []
+    for k in range(rows_wanted):
+        r = base[k % len(base)]
+        rows.append(dataclasses.replace(r, id=f"{r.id}#{k // len(base)}", index=k))
+    inst = EvalInstance(ModelSpec("ggcnn", label="ggcnn", explicit_label=True))
+    job = EvalJob(instances=(inst,), data=out, out=tmp)
+    ranges = part_ranges(len(rows), 64, 4)
+    unit = Unit(inst, 0, job.split, list(range(len(rows))), ranges, key="bench", dir=tmp / "parts",
+                meta={"model": "ggcnn", "checkpoint": None, "checkpoint_hash": "x", "preprocessing": {}})
+    for p, (a, b) in enumerate(ranges):
+        write_part(unit.dir, "bench", Part(p, list(range(a, b)), rows[a:b], [], {}, unit.meta))
+    t0 = time.perf_counter()
+    res = merge_unit(unit, job)
+    t1 = time.perf_counter()
+    table = sort_table(results_table([result_columns(res, label="ggcnn", model_name="ggcnn", checkpoint=None,
+                                                     checkpoint_hash="x", split=None)]), ["ggcnn"])
+    write_table(table, tmp / "per_sample.parquet")
+    t2 = time.perf_counter()
+    back = read_results(tmp)
+    t3 = time.perf_counter()
+    assert len(back) == rows_wanted
+    return {"parts": len(ranges), "merge_s": t1 - t0, "table_s": t2 - t1, "read_s": t3 - t2,
+            "mb": (tmp / "per_sample.parquet").stat().st_size / 1e6}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--model", default="ggcnn")
@@ -64,6 +108,7 @@ def main() -> None:
     ap.add_argument("--size", type=int, default=128)
     ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "cmacf-bench-eval")
     ap.add_argument("--cores", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--rows", type=int, default=55_000, help="rows of the merge/read-at-scale step")
     args = ap.parse_args()
     sets = []
     if SHARED.is_dir():
@@ -93,6 +138,11 @@ def main() -> None:
             print(f"{name:32s} 2 processes / 1 process: {two['per_s'] / one['per_s']:.2f}x samples/s; "
                   f"2 processes / 1 process 1 thread: {two['per_s'] / figures['1 process, 1 thread'][0]['per_s']:.2f}x; "
                   f"rows identical: {'yes' if same else 'NO'}")
+        big = Path(tmp) / "scale"
+        f = bench_scale(out1, args.rows, big)
+        print(f"at scale: {args.rows} rows in {f['parts']} parts: merge (read + check parts) {f['merge_s']:.2f} s, "
+              f"results table (rows, sort, parquet) {f['table_s']:.2f} s ({f['mb']:.1f} MB), "
+              f"read_results {f['read_s']:.2f} s")
     try:
         print(f"load average {os.getloadavg()[0]:.1f} at the end")
     except OSError:

@@ -11,7 +11,6 @@
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -23,24 +22,40 @@ from cmacf_viz.pipeline.runs import _speed
 from cmacf_viz.results.schema import PASS_COLUMNS, PASS_THRESHOLDS
 
 
-def result_rows(res: EvalResult, *, label: str, model_name: str, checkpoint: str | None,
-                checkpoint_hash: str, split: str | None) -> list[dict[str, Any]]:
-    """An instance's rows in the results schema."""
-    from cmacf_viz.results.writer import top_k_structs
-
-    out = []
-    for r in res.rows:
+def result_columns(res: EvalResult, *, label: str, model_name: str, checkpoint: str | None,
+                   checkpoint_hash: str, split: str | None) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
+    """An instance's rows in the results schema, as whole columns: ``(columns, top_k
+    offsets, top_k (total, 6))`` for :func:`cmacf_viz.results.writer.columns_table`."""
+    rows = res.rows
+    n = len(rows)
+    grasps = []
+    for r in rows:
         g = r.grasps if r.grasps is not None else np.zeros((0, 5))
         s = np.asarray(r.scores[:len(g)], dtype=np.float64)
-        out.append({"sample_id": r.id, "index": r.index, "object_id": r.object_id, "split": split,
-                    "model_label": label, "model_name": model_name, "checkpoint": checkpoint,
-                    "checkpoint_hash": checkpoint_hash, "best_iou": r.best_iou,
-                    "delta_theta_deg": r.angle_error_deg,
-                    **{c: bool(r.success[t]) for c, t in zip(PASS_COLUMNS, PASS_THRESHOLDS, strict=True)},
-                    "reason": r.reason, "n_gt": r.n_gt,
-                    "top_score": r.top_score if math.isfinite(r.top_score) else float("nan"),
-                    "top_k": top_k_structs(g[:len(s)], s)})
-    return out
+        g = np.asarray(g, dtype=np.float64)[:len(s)]
+        grasps.append(np.concatenate([g, s[:, None]], axis=1))
+    counts = np.array([len(g) for g in grasps], dtype=np.int64)
+    offsets = np.concatenate([[0], np.cumsum(counts)])
+    top_k = np.concatenate(grasps, axis=0) if n else np.zeros((0, 6))
+    cols: dict[str, Any] = {
+        "sample_id": [r.id for r in rows], "index": np.array([r.index for r in rows], dtype=np.int32),
+        "object_id": [r.object_id for r in rows], "split": [split] * n, "model_label": [label] * n,
+        "model_name": [model_name] * n, "checkpoint": [checkpoint] * n,
+        "checkpoint_hash": [checkpoint_hash] * n,
+        "best_iou": np.array([r.best_iou for r in rows], dtype=np.float32),
+        "delta_theta_deg": np.array([r.angle_error_deg for r in rows], dtype=np.float32),
+        **{c: np.array([bool(r.success[t]) for r in rows], dtype=bool)
+           for c, t in zip(PASS_COLUMNS, PASS_THRESHOLDS, strict=True)},
+        "reason": [r.reason for r in rows], "n_gt": np.array([r.n_gt for r in rows], dtype=np.int32),
+        "top_score": np.array([r.top_score for r in rows], dtype=np.float32)}
+    return cols, offsets, top_k
+
+
+def results_table(parts: Sequence[tuple[dict[str, Any], np.ndarray, np.ndarray]]) -> Any:
+    """Several instances' columns as one table (not yet sorted)."""
+    from cmacf_viz.results.writer import columns_table, concat_tables
+
+    return concat_tables([columns_table(c, o, t) for c, o, t in parts])
 
 
 def _write_one(res: EvalResult, out: Path, extra: dict[str, Any], label: str) -> dict[str, Any]:
@@ -57,13 +72,13 @@ def write_outputs(job: Any, dataset: Any, source: Any, merged: Sequence[tuple[An
     """Every file of the run; returns the top-level summary."""
     from cmacf_viz.pipeline.plots import plot_accuracy_vs_threshold
     from cmacf_viz.pipeline.splitting import data_manifest
-    from cmacf_viz.results.writer import rows_table, sort_table, write_summary, write_table
+    from cmacf_viz.results.writer import sort_table, write_summary, write_table
 
     out = Path(job.out)
     labels = list(dict.fromkeys(u.instance.label for u, _ in merged))
     several = len(labels) > 1
     stale_keys = {"ids_hash": ids_hash, "label_source": source.describe()}
-    rows: list[dict[str, Any]] = []
+    columns: list[tuple[dict[str, Any], np.ndarray, np.ndarray]] = []
     models: dict[str, dict[str, Any]] = {}
     summaries: dict[str, dict[str, Any]] = {}
     pooled_by_label: dict[str, EvalResult] = {}
@@ -73,8 +88,8 @@ def write_outputs(job: Any, dataset: Any, source: Any, merged: Sequence[tuple[An
     for label in labels:
         units = [(u, r) for u, r in merged if u.instance.label == label]
         for u, r in units:
-            rows += result_rows(r, label=label, model_name=u.meta["model"], checkpoint=u.meta["checkpoint"],
-                                checkpoint_hash=u.meta["checkpoint_hash"], split=u.split_name)
+            columns.append(result_columns(r, label=label, model_name=u.meta["model"], checkpoint=u.meta["checkpoint"],
+                                checkpoint_hash=u.meta["checkpoint_hash"], split=u.split_name))
         first = units[0][0]
         ck_hash = ";".join(dict.fromkeys(u.meta["checkpoint_hash"] for u, _ in units))
         common = {"data": manifest, "precision": job.precision, "device": job.device,
@@ -108,7 +123,7 @@ def write_outputs(job: Any, dataset: Any, source: Any, merged: Sequence[tuple[An
                                                      "accuracy", "failure_reasons")}
         if several:
             models[label]["dir"] = str(d.relative_to(out))
-    write_table(sort_table(rows_table(rows), labels), out / "per_sample.parquet")
+    write_table(sort_table(results_table(columns), labels), out / "per_sample.parquet")
     top = {**summaries[labels[0]], **stale_keys, "models": models}
     if several:
         top["instances"] = labels

@@ -60,6 +60,32 @@ def rows_table(rows: Sequence[Mapping[str, Any]]) -> pa.Table:
     return pa.Table.from_pylist([{n: r[n] for n in SCHEMA.names} for r in rows], schema=SCHEMA)
 
 
+def columns_table(columns: Mapping[str, Any], top_k_offsets: Any, top_k: Any) -> pa.Table:
+    """The table from whole columns (fast: no per-row Python objects for the numbers).
+
+    ``columns``: every scalar column of :data:`SCHEMA` (lists or arrays; None for null strings);
+    ``top_k``: ``(total, 6)`` float array of every row's grasps (x, y, angle, width, length,
+    quality) one after another; ``top_k_offsets``: ``rows + 1`` int offsets into it.
+    """
+    missing = [n for n in SCHEMA.names if n != "top_k" and n not in columns]
+    if missing:
+        raise ResultsError(f"missing columns {missing}")
+    bad = set(columns["reason"]) - set(REASONS)
+    if bad:
+        raise ResultsError(f"unknown reasons {sorted(bad)}; one of {REASONS}")
+    tk = np.asarray(top_k, dtype=np.float32).reshape(-1, len(GRASP_FIELDS))
+    values = pa.StructArray.from_arrays([pa.array(tk[:, j]) for j in range(len(GRASP_FIELDS))],
+                                        fields=list(SCHEMA.field("top_k").type.value_type))
+    lists = pa.ListArray.from_arrays(pa.array(np.asarray(top_k_offsets, dtype=np.int32)), values)
+    arrays = []
+    for f in SCHEMA:
+        if f.name == "top_k":
+            arrays.append(lists.cast(f.type))
+        else:
+            arrays.append(pa.array(columns[f.name], type=f.type, from_pandas=False))
+    return pa.Table.from_arrays(arrays, schema=SCHEMA)
+
+
 def check_table(table: pa.Table, where: str = "table") -> pa.Table:
     """The table cast to :data:`SCHEMA` (same column names required)."""
     if table.schema.names != SCHEMA.names:
@@ -116,5 +142,5 @@ def concat_tables(tables: Iterable[pa.Table]) -> pa.Table:
     return pa.concat_tables(ts).combine_chunks()
 
 
-__all__ = ["PASS_COLUMNS", "ResultsError", "check_table", "concat_tables", "duplicate_keys",
+__all__ = ["PASS_COLUMNS", "ResultsError", "check_table", "columns_table", "concat_tables", "duplicate_keys",
            "rows_table", "sort_table", "top_k_structs", "write_summary", "write_table"]

@@ -96,3 +96,18 @@ def test_reader_reads_a_whole_dataset_sized_table(tmp_path):
     r = read_results(tmp_path)
     assert len(r) == n and r.grasps(n - 1).shape == (5, 6)
     assert r.columns["sample_id"][n - 1] == f"id{n - 1}" and r.columns["split"][0] is None
+
+
+def test_columns_table_equals_rows_table():
+    from cmacf_viz.results import GRASP_FIELDS
+    from cmacf_viz.results.writer import columns_table
+
+    rows = [_row(i, k=i % 3) for i in range(7)]
+    cols = {n: [r[n] for r in rows] for n in SCHEMA.names if n != "top_k"}
+    counts = [len(r["top_k"]) for r in rows]
+    offsets = np.concatenate([[0], np.cumsum(counts)])
+    flat = np.array([[g[f] for f in GRASP_FIELDS] for r in rows for g in r["top_k"]]).reshape(-1, 6)
+    assert columns_table(cols, offsets, flat).equals(rows_table(rows))
+    cols["reason"][0] = "nope"
+    with pytest.raises(ResultsError, match="unknown reasons"):
+        columns_table(cols, offsets, flat)
