@@ -120,9 +120,20 @@ class CloudPlacement:
 
     offset: npt.NDArray[np.float64]
     scale: float
+    z_scale: float = 1.0  # < 1: depth squashed towards z_plane (the 2D mode, see flattened)
+    z_plane: float = 0.0
 
     def apply(self, p_camera: npt.ArrayLike) -> npt.NDArray[np.float64]:
-        return self.offset + self.scale * np.asarray(p_camera, dtype=np.float64)
+        p = self.offset + self.scale * np.asarray(p_camera, dtype=np.float64)
+        if self.z_scale != 1.0:
+            p[..., 2] = self.z_plane + (p[..., 2] - self.z_plane) * self.z_scale
+        return p
+
+    def flattened(self, z_scale: float, z_plane: float = 0.0) -> CloudPlacement:
+        """The same placement with depth squashed by ``z_scale`` towards the panel plane: seen
+        in perspective from above, a point behind the plane drifts towards the camera axis (out
+        of its panel, for a panel away from the axis); a nearly flat cloud does not."""
+        return CloudPlacement(self.offset, self.scale, z_scale, z_plane)
 
 
 def place_cloud(plane: ImagePlane, K: Intrinsics, z_ref: float) -> CloudPlacement:

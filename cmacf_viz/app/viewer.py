@@ -53,6 +53,7 @@ from cmacf_viz.data.sample import Dataset, Sample
 
 FOV = 1.0  # radians, the top-down camera's vertical field of view
 MAX_GT_ON_MODEL_PANEL = 24
+CLOUD_FLATTEN_2D = 0.02  # depth scale of the cloud in the 2D mode (keeps it inside its panel)
 GUI_WIDTH_PX = 400  # the control panel's width (theme control_width="large"), kept clear of panels
 
 
@@ -698,9 +699,10 @@ class ClientSession:
         self.nav.layout_changed()
 
     def set_panels_visible(self, visible: bool) -> None:
-        """Show or hide the 2D panels (the 3D mode shows the cloud alone)."""
+        """2D mode (True): the panels shown, the cloud flattened; 3D mode: the cloud alone, in 3D."""
         for handle in getattr(self, "_groups", {}).values():
             handle.visible = visible
+        self._refresh_visibility()  # the cloud and grippers again, flat (2D) or in depth (3D)
 
     def zoom_changed(self, world_per_px: float, side: int) -> None:
         """Camera moved (2D): keep edit handles a fixed screen size; resend the panels' images
@@ -766,7 +768,11 @@ class ClientSession:
                 self._image(p, data.rgb, data.rgb_jpeg)
                 self._draw_model_gt(p, sample)
         if data.cloud is not None and cloud_panel is not None:
-            self.cloud, self.placement, self.depth_fill = data.cloud, data.placement, data.fill
+            # Flat in the 2D mode: seen in perspective from above, points behind the panel plane
+            # drift towards the camera axis, out of their cell (space3d.CloudPlacement.flattened).
+            self.cloud, self.depth_fill = data.cloud, data.fill
+            self.placement = (data.placement if self.nav.mode == "3d"
+                              else data.placement.flattened(CLOUD_FLATTEN_2D, cloud_panel.plane.centre[2]))
             self.scene.add_label(self._node("cloud", "/panels/cloud/title"), cloud_panel.title,
                                  position=cloud_panel.title_position, anchor="bottom-left", font_screen_scale=0.9)
             self._draw_gt_grippers(sample)

@@ -88,6 +88,18 @@ def red_blob(img: np.ndarray, near: tuple[float, float], radius: int) -> tuple[f
     return float(xs.mean() + max(0, x0)), float(ys.mean() + max(0, y0)), int(len(xs)), float(aspect)
 
 
+def without_text(mask: np.ndarray, max_text_height: int = 18) -> np.ndarray:
+    """``mask`` less its connected parts no taller than a line of label text. viser re-lays its
+    labels out whenever the scene changes, so titles and score labels differ between any two
+    shots; a cloud reaching into another panel would join the cloud's own, taller, region."""
+    import cv2
+
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    keep = np.zeros(n, bool)
+    keep[1:] = stats[1:, cv2.CC_STAT_HEIGHT] > max_text_height
+    return keep[lab]
+
+
 def settle(page, ms: int = 1500) -> np.ndarray:
     page.wait_for_timeout(ms)
     return page_rgb(page)
@@ -115,6 +127,7 @@ def test_navigation_and_layout_in_chromium(tmp_path: Path) -> None:
             page.get_by_text("point cloud", exact=True).click()
             changed = np.abs(first.astype(int) - no_cloud.astype(int)).max(axis=-1) > 40
             changed[:, page.viewport_size["width"] - 420:] = False  # the GUI panel
+            changed = without_text(changed)  # labels re-lay themselves out when the scene changes
             assert changed.sum() > 500, "the cloud is not visible"
             rects = panel_screen_rects(page)
             on_panel = np.zeros_like(changed)

@@ -1,0 +1,88 @@
+"""Zoom-dependent sizes in a real ViewerApp on a real viser server (in-process clients):
+edit handles keep their screen size, textures follow the zoom, the display cache is shared."""
+
+from __future__ import annotations
+
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from labels_frames import write_scene_frames  # noqa: E402
+from viser_testing import synthetic_client  # noqa: E402
+
+from cmacf_viz.app import navigation, textures  # noqa: E402
+from cmacf_viz.app.editing import HANDLE_RADIUS, make_editor_factory  # noqa: E402
+from cmacf_viz.app.viewer import ViewerApp  # noqa: E402
+from cmacf_viz.data.open import open_dataset  # noqa: E402
+
+
+@pytest.fixture()
+def app_tab(tmp_path: Path, server):
+    root = tmp_path / "frames"
+    write_scene_frames(root, n=3, height=300, width=400)
+    ds = open_dataset(root)
+    editing = make_editor_factory(ds, overlay=tmp_path / "overlay")
+    app = ViewerApp(server, ds, [], editor_factory=editing)
+    sc = synthetic_client(server)
+    app._connect(sc.client)
+    yield app, app.sessions[sc.client.client_id], sc
+    app.stop()
+    editing.close()
+    shutil.rmtree(root, ignore_errors=True)
+
+
+def test_handles_stay_fixed_screen_size_at_any_zoom(app_tab) -> None:
+    app, session, tab = app_tab
+    editor = session.editor
+    editor.select(0)
+    assert editor._handles is not None
+    for distance in (0.05, 0.5, 2.0, 8.0):  # from zoomed far in to far out
+        wpp = navigation.world_per_pixel(distance, 1.0, 720)
+        session.zoom_changed(wpp, session.tex_side)
+        scales = np.asarray(editor._handles.batched_scales)
+        across_px = 2 * HANDLE_RADIUS * scales / wpp
+        np.testing.assert_allclose(across_px, navigation.HANDLE_SCREEN_PX, rtol=0.03)
+        assert (across_px >= 10).all()
+
+
+def test_textures_follow_the_zoom_and_are_cached_per_sample(app_tab) -> None:
+    app, session, tab = app_tab
+    gt = session.images["gt"]
+    side0 = session.tex_side
+    assert max(gt.image.shape[:2]) <= side0  # sent at display size, not 400 px
+    # Zoom in until a panel covers ~900 screen px: the image is resent at full size (400 px).
+    session.zoom_changed(1.0 / 900, 1024)
+    assert session.tex_side == 1024
+    assert max(session.images["gt"].image.shape[:2]) == 400  # never upsampled past the image
+    # Back out: the small texture again, from the cache (the same array object).
+    session.zoom_changed(1.0 / 200, side0)
+    small = session.images["gt"].image
+    assert max(small.shape[:2]) <= side0
+    hits = app.textures.hits
+    session.zoom_changed(1.0 / 900, 1024)
+    session.zoom_changed(1.0 / 200, side0)
+    assert app.textures.hits > hits and session.images["gt"].image is small
+
+
+def test_a_second_tab_reuses_the_first_tabs_textures(app_tab, server) -> None:
+    app, session, _ = app_tab
+    misses = app.textures.misses
+    other = synthetic_client(server)
+    app._connect(other.client)
+    second = app.sessions[other.client.client_id]
+    assert second.images["gt"].image is session.images["gt"].image
+    assert app.textures.misses == misses
+
+
+def test_display_cache_is_bounded() -> None:
+    from cmacf_viz.data.sample import Sample
+
+    cache = textures.DisplayCache(capacity=5)
+    rgb = np.zeros((64, 64, 3), np.uint8)
+    for i in range(20):
+        cache.rgb(Sample(f"s{i}", rgb, None), 32)
+    assert len(cache) == 5
