@@ -21,6 +21,32 @@ from cmacf_viz.app.verdicts import FAIL_COLOR, FAIL_MARK, MATCHED_GT_COLOR, PASS
 
 Colour = tuple[int, int, int]
 
+#: How the sent line colours look on the canvas. viser's renderer tone-maps line colours (white
+#: comes out 226, dark blue sky blue), so a swatch in the sent colour would not match what is
+#: seen; these shades were measured in Chromium (6 px lines, default lights, centre pixels) and
+#: tests/app/test_verdicts_browser.py checks the pass and fail shades against the canvas.
+SHOWN: dict[Colour, Colour] = {
+    (0, 90, 200): (51, 176, 216),  # pass
+    (200, 50, 0): (228, 141, 24),  # fail
+    (0, 160, 0): (95, 209, 51),  # matched GT
+    (40, 220, 60): (166, 222, 164),  # GT
+    (230, 40, 40): (236, 131, 125),  # negatives
+    (255, 255, 255): (226, 226, 226),  # selection
+    (255, 150, 20): (230, 206, 115),  # the model palette, in order
+    (40, 140, 255): (150, 202, 225),
+    (235, 60, 220): (232, 158, 221),
+    (0, 215, 215): (137, 222, 220),
+    (250, 235, 40): (228, 224, 154),
+    (150, 90, 255): (207, 178, 226),
+    (255, 110, 140): (230, 192, 202),
+    (150, 200, 80): (208, 218, 178),
+}
+
+
+def shown(c: Colour) -> Colour:
+    """The on-screen shade of a sent line colour (itself where not measured)."""
+    return SHOWN.get(tuple(int(v) for v in c), tuple(int(v) for v in c))  # type: ignore[return-value]
+
 
 @dataclass(frozen=True)
 class ColorScale:
@@ -76,6 +102,7 @@ def _css(c: Colour) -> str:
 
 
 def _swatch(c: Colour, style: str = "solid", text: str = "") -> str:
+    c = shown(c)
     light = sum(c) > 600  # a white outline needs a dark ground to be seen
     ground = "background:#444;" if light else ""
     box = (f'<span style="display:inline-block;width:26px;height:11px;border:3px {style} {_css(c)};{ground}'

@@ -20,12 +20,11 @@ from cmacf_viz.core.grasp import grasps_to_corners
 from cmacf_viz.core.matches import GraspMatches, Match, pair_text
 from cmacf_viz.core.metric import DEFAULT_THRESHOLDS, REASON_HELP, reason_text
 
-# Sent darker than they look: viser's line shading lightens colours in the browser (measured in
-# Chromium: (0, 90, 200) shows as about (89, 191, 223) sky blue, (200, 50, 0) as (233, 162, 67)
-# orange), and a lighter input would come out nearly white.
-PASS_COLOR = (0, 90, 200)  # blue
-FAIL_COLOR = (200, 50, 0)  # vermillion / orange
-MATCHED_GT_COLOR = (200, 255, 90)  # a lighter, yellower green than GT, drawn thicker and labelled
+# Sent darker than they look: the browser's tone mapping lightens and desaturates line colours
+# (legend.SHOWN lists the measured shades), so a light input comes out nearly white.
+PASS_COLOR = (0, 90, 200)  # shows as sky blue
+FAIL_COLOR = (200, 50, 0)  # shows as orange
+MATCHED_GT_COLOR = (0, 160, 0)  # shows as a saturated green beside GT's pale one; thicker, labelled
 PASS_MARK, FAIL_MARK = "✓", "✗"
 THRESHOLD_OPTIONS: tuple[str, ...] = tuple(f"{t:.2f}" for t in DEFAULT_THRESHOLDS)
 

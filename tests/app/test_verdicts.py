@@ -99,8 +99,10 @@ def test_colour_bar_reaches_the_real_maximum() -> None:
 
 def test_legend_names_every_colour() -> None:
     html = legend.legend_html([("grconvnet3", (255, 150, 20)), ("a<b", (40, 140, 255))], 0.30)
-    for c in (PASS_COLOR, FAIL_COLOR, MATCHED_GT_COLOR, GT_COLOR, (255, 150, 20)):
-        assert f"rgb({c[0]},{c[1]},{c[2]})" in html
+    for sent in (PASS_COLOR, FAIL_COLOR, MATCHED_GT_COLOR, GT_COLOR, (255, 150, 20)):
+        c = legend.shown(sent)  # swatches in the shade the canvas shows, not the sent value
+        assert c != sent and f"rgb({c[0]},{c[1]},{c[2]})" in html
+    assert legend.shown((1, 2, 3)) == (1, 2, 3)
     assert "✓ pass" in html and "✗ fail" in html and "IoU &gt; 0.30" in html
     assert "dashed" in html and "a&lt;b" in html  # labels are escaped
 

@@ -18,9 +18,10 @@ import pytest
 from browser_utils import browser_page, canvas_shot, open_viewer, ready_text, save_small_png, wait_text
 from verdict_fixture import PRED, FixedPredictor, VerdictDataset
 
+from cmacf_viz.app import legend
 from cmacf_viz.app.verdicts import FAIL_COLOR, MATCHED_GT_COLOR, PASS_COLOR
 
-pytestmark = [pytest.mark.browser, pytest.mark.timeout(240)]
+pytestmark = [pytest.mark.browser, pytest.mark.timeout(300)]
 
 
 def frame_panels(session, page, keys) -> None:
@@ -62,6 +63,19 @@ def hue_pixels(shot: np.ndarray, kind: str, box) -> int:
     else:
         mask = (r > b + 80) & (g > b + 40) & (r > 180)
     return int(mask.sum())
+
+
+def hue_colour(shot: np.ndarray, kind: str, box) -> np.ndarray:
+    """The most saturated quarter of a hue's pixels in ``box``: the lines' centres, not their
+    anti-aliased edges or the dark rim."""
+    x0, y0, x1, y1 = (int(v) for v in box)
+    crop = shot[max(0, y0):y1, max(0, x0):x1].reshape(-1, 3).astype(int)
+    r, g, b = crop.T
+    mask = ((b > r + 50) & (b >= g - 10) & (b > 150)) if kind == "pass" else \
+        ((r > b + 80) & (g > b + 40) & (r > 180))
+    px = crop[mask]
+    sat = px.max(1) - px.min(1)
+    return np.median(px[sat >= np.percentile(sat, 75)], axis=0)
 
 
 def panel_box(session, page, key: str):
@@ -130,6 +144,10 @@ def test_pass_and_fail_marks_in_chromium(served, tmp_path) -> None:
         passed, failed = hue_pixels(plain, "pass", box), hue_pixels(plain, "fail", box)
         assert passed > 40, "no pass outline on screen"
         assert failed > 40, "no fail outline on screen"
+        # The legend's swatches are the shades the canvas shows (legend.SHOWN).
+        for kind, sent in (("pass", PASS_COLOR), ("fail", FAIL_COLOR)):
+            seen = hue_colour(plain, kind, box)
+            assert np.abs(seen - np.asarray(legend.shown(sent))).max() <= 45, (kind, seen)
 
         # Click the background prediction: its verdict and reason, in the table's words.
         x, y = screen_of(s, page, "model/fixed", PRED[1, :2])
