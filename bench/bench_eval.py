@@ -25,8 +25,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import pyarrow.parquet as pq
-
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data" / "jacquard-samples"
 CLI = [sys.executable, "-m", "cmacf_viz.cli"]
@@ -134,10 +132,10 @@ def main() -> None:
                 print(f"{name:32s} {run:28s} {f['samples']:7.0f} {f['wall_s']:8.1f} {f['per_s']:10.2f} "
                       f"{f['merge_s']:8.3f} {f['write_s']:8.2f}", flush=True)
             (one, out1), (two, out2) = figures["1 process"], figures["2 processes (--workers 2)"]
-            same = pq.read_table(out1 / "per_sample.parquet").equals(pq.read_table(out2 / "per_sample.parquet"))
+            same = (out1 / "per_sample.parquet").read_bytes() == (out2 / "per_sample.parquet").read_bytes()
             print(f"{name:32s} 2 processes / 1 process: {two['per_s'] / one['per_s']:.2f}x samples/s; "
                   f"2 processes / 1 process 1 thread: {two['per_s'] / figures['1 process, 1 thread'][0]['per_s']:.2f}x; "
-                  f"rows identical: {'yes' if same else 'NO'}")
+                  f"parquet byte-identical: {'yes' if same else 'NO'}")
         big = Path(tmp) / "scale"
         f = bench_scale(out1, args.rows, big)
         print(f"at scale: {args.rows} rows in {f['parts']} parts: merge (read + check parts) {f['merge_s']:.2f} s, "

@@ -42,8 +42,11 @@ def _eval_args(data: Path, out: Path, *extra: str) -> list[str]:
 
 
 def _torchrun(args: list[str], env: dict[str, str], n: int = 2) -> subprocess.CompletedProcess[str]:
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", str(n),
-           "-m", "cmacf_viz.cli", *args]
+    """``torchrun --standalone --nproc-per-node N --no-python cmacf-viz eval ...``, as documented."""
+    script = Path(sys.executable).with_name("cmacf-viz")
+    prog = ["--no-python", str(script)] if script.is_file() else ["-m", "cmacf_viz.cli"]
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", str(n),
+           *prog, *args]
     return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
 
 
@@ -52,9 +55,14 @@ def _single(args: list[str], env: dict[str, str]) -> subprocess.CompletedProcess
                           text=True, timeout=300)
 
 
-def _sorted_rows(out: Path) -> list[dict]:
+def _sorted_rows(out: Path) -> str:
+    """The rows sorted by (label, index), as JSON text (NaN compares equal to NaN there)."""
     t = pq.read_table(out / "per_sample.parquet")
-    return sorted(t.to_pylist(), key=lambda r: (r["model_label"], r["index"]))
+    return json.dumps(sorted(t.to_pylist(), key=lambda r: (r["model_label"], r["index"])))
+
+
+def _bytes(out: Path) -> bytes:
+    return (out / "per_sample.parquet").read_bytes()
 
 
 def _summary(out: Path) -> dict:
@@ -77,10 +85,10 @@ def test_two_gloo_ranks_match_one_process_and_survive_a_killed_rank(boxes: Path,
     run = json.loads((two / "eval_run.json").read_text())
     assert run["world_size"] == 2 and run["parts_total"] == 7  # 20 samples in parts of 3
     assert _sorted_rows(one) == _sorted_rows(two)
-    # byte-identical: the same table in the same canonical order
-    assert pq.read_table(one / "per_sample.parquet").equals(pq.read_table(two / "per_sample.parquet"))
+    # byte-identical: the same table in the same canonical order, the same file
+    assert _bytes(one) == _bytes(two)
     assert _summary(one) == _summary(two)
-    assert len(_sorted_rows(one)) == 20
+    assert pq.read_table(one / "per_sample.parquet").num_rows == 20
 
     # rank 1 is SIGKILLed while writing its second part: torchrun fails, no results are written
     bad = _torchrun(_eval_args(boxes, killed), {**env, "CMACF_VIZ_EVAL_KILL_AFTER_PARTS": "1:1"})
@@ -97,7 +105,7 @@ def test_two_gloo_ranks_match_one_process_and_survive_a_killed_rank(boxes: Path,
     assert not [p for p in parts_dir.iterdir() if p.name.endswith(".tmp")]
     table = pq.read_table(killed / "per_sample.parquet")
     assert duplicate_keys(table) == [] and table.num_rows == 20
-    assert table.equals(pq.read_table(one / "per_sample.parquet"))
+    assert _bytes(killed) == _bytes(one)
     assert _summary(killed) == _summary(one)
 
 
@@ -111,13 +119,13 @@ def test_workers_and_a_rerun_that_skips_everything(boxes: Path, tmp_path: Path, 
     assert json.loads((out / "eval_run.json").read_text())["world_size"] == 2
     ref = tmp_path / "ref"
     assert runner.invoke(app, _eval_args(boxes, ref)).exit_code == 0
-    assert pq.read_table(out / "per_sample.parquet").equals(pq.read_table(ref / "per_sample.parquet"))
+    assert _bytes(out) == _bytes(ref)
     # the same arguments again: every part is found, nothing is recomputed
     r = runner.invoke(app, _eval_args(boxes, out))
     assert r.exit_code == 0, r.output
     assert "7 of 7 parts (20 samples) already written" in r.output
     assert json.loads((out / "eval_run.json").read_text())["parts_rank0"]["computed"] == 0
-    assert pq.read_table(out / "per_sample.parquet").equals(pq.read_table(ref / "per_sample.parquet"))
+    assert _bytes(out) == _bytes(ref)
 
 
 def test_several_instances_in_one_run(boxes: Path, tmp_path: Path, monkeypatch, env) -> None:
@@ -172,7 +180,7 @@ def test_eval_reports_the_edited_result_without_an_export(tmp_path: Path, monkey
     r = runner.invoke(app, ["eval", "-m", "ggcnn", "-d", str(data), "-o", str(orig), "--labels", "original",
                             "--no-progress"])
     assert r.exit_code == 0 and "labels: original" in r.output
-    assert pq.read_table(orig / "per_sample.parquet").equals(pq.read_table(before / "per_sample.parquet"))
+    assert _bytes(orig) == _bytes(before)
     # the same output folder after the edit is not served from the stale parts
     r = runner.invoke(app, ["eval", "-m", "ggcnn", "-d", str(data), "-o", str(before), "--no-progress"])
     assert r.exit_code == 0 and "already written" not in r.output

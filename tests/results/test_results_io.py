@@ -98,7 +98,7 @@ def test_reader_reads_a_whole_dataset_sized_table(tmp_path):
     assert r.columns["sample_id"][n - 1] == f"id{n - 1}" and r.columns["split"][0] is None
 
 
-def test_columns_table_equals_rows_table():
+def test_columns_table_equals_rows_table(tmp_path):
     from cmacf_viz.results import GRASP_FIELDS
     from cmacf_viz.results.writer import columns_table
 
@@ -107,7 +107,10 @@ def test_columns_table_equals_rows_table():
     counts = [len(r["top_k"]) for r in rows]
     offsets = np.concatenate([[0], np.cumsum(counts)])
     flat = np.array([[g[f] for f in GRASP_FIELDS] for r in rows for g in r["top_k"]]).reshape(-1, 6)
-    assert columns_table(cols, offsets, flat).equals(rows_table(rows))
+    a, b = tmp_path / "a.parquet", tmp_path / "b.parquet"
+    write_table(columns_table(cols, offsets, flat), a)
+    write_table(rows_table(rows), b)
+    assert a.read_bytes() == b.read_bytes()  # (Table.equals says NaN != NaN)
     cols["reason"][0] = "nope"
     with pytest.raises(ResultsError, match="unknown reasons"):
         columns_table(cols, offsets, flat)
