@@ -16,7 +16,6 @@ import sys
 import threading
 import time
 import traceback
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -228,6 +227,8 @@ class Editor:
         self.queue: list[str] = []
         self._build_gui()
         self._build_commands()
+        if self.session.app.tables.has_results:  # serve --results: the triage is there at once
+            self.triage_table.refresh()
 
     # -- GUI ------------------------------------------------------------------------------
     def _build_gui(self) -> None:
@@ -303,6 +304,7 @@ class Editor:
             self.index, self.sample, self.plane = index, sample, plane
             if changed:
                 self.selected, self.adding = None, None
+                self.triage_table.show_row_of(sample.id)  # the open sample's row is marked ▶
             self.bad_lines.refresh()
             if not self.store.has_labels(sample.id):
                 self.version = 0

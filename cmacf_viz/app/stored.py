@@ -277,6 +277,10 @@ class StoredModelEntry(ModelEntry):
         p = self.predictor
         return f"results:{p.stored.folder}" + (":live" if p.live is not None else "")
 
+    @property
+    def label(self) -> str:
+        return self.name
+
 
 def stored_entries(loaded: LoadedResults, colors: Callable[[int], tuple[int, int, int]], start: int = 0,
                    skip: Sequence[str] = ()) -> list[StoredModelEntry]:
@@ -285,8 +289,11 @@ def stored_entries(loaded: LoadedResults, colors: Callable[[int], tuple[int, int
     for m in loaded.models:
         if m.label in skip:
             continue
+        untrained = m.checkpoint_hash.startswith("untrained:")
+        ck = Path(m.checkpoint).name if m.checkpoint else ("untrained" if untrained else "")
         out.append(StoredModelEntry(m.label, StoredPredictor(m), m.checkpoint, colors(start + len(out)),
-                                    untrained=m.checkpoint_hash.startswith("untrained:")))
+                                    untrained=untrained, network=m.model_name,
+                                    title=" · ".join(x for x in (m.label, ck, f"results {m.folder.name}") if x)))
     return out
 
 
@@ -329,6 +336,7 @@ def request_live(app: Any, models: Sequence[str], on_ready: Callable[[str, str |
 def _load_live(app: Any, p: StoredPredictor, on_ready: Callable[[str, str | None], None] | None,
                load: Callable[[StoredModel], Any] | None) -> None:
     err = None
+    print(f"live: loading the network behind {p.name} (heatmaps asked for)", flush=True)
     try:
         if load is not None:
             live = load(p.stored)
@@ -340,6 +348,21 @@ def _load_live(app: Any, p: StoredPredictor, on_ready: Callable[[str, str | None
                 raise ValueError(f"{s.label}: the results were made by an untrained model; its weights "
                                  "cannot be recreated here")
             live = Predictor.load(s.model_name, s.checkpoint)
+        s = p.stored
+        if s.checkpoint is not None and Path(s.checkpoint).is_file() and s.checkpoint_hash:
+            from cmacf_viz.results import file_hash
+
+            now = file_hash(s.checkpoint)
+            if now != s.checkpoint_hash:  # the file changed since the results were computed
+                st = s.columns.stale.astype(object)
+                hit = s.columns.has & np.array(["checkpoint" not in str(x) for x in st], dtype=bool)
+                st[hit] = np.where(st[hit] == "", "checkpoint", st[hit] + ",checkpoint")
+                s.columns.stale = st.astype(str)
+                tables = getattr(app, "tables", None)
+                if tables is not None:
+                    tables.labels_changed()
+                print(f"results: {s.checkpoint} ({now}) is not the checkpoint of {s.folder} "
+                      f"({s.checkpoint_hash}): {s.label}'s stored results flagged stale", flush=True)
         p.live = live
         for session in list(app.sessions.values()):
             app.worker.submit(session.view.index, session.view.models)

@@ -165,6 +165,7 @@ class TablePanel:
         self.w_head = gui.add_markdown("")
         self.w_pages = gui.add_button_group("page", options=("◀ prev", "next ▶"))
         self.w_rows = [gui.add_button("…", visible=False) for _ in range(self.page_size)]
+        self.w_detail = gui.add_markdown("")
         for k, b in enumerate(self.w_rows):
             b.on_click(lambda _e, k=k: self.click(k))
         for w in (self.w_sort, self.w_desc, self.w_reason, self.w_model, self.w_fail, self.w_dis, self.w_stale):
@@ -340,11 +341,18 @@ class TablePanel:
         t = self._table
         if t is None:
             return
-        pg = t.table.page(self.order, self.page, self.page_size, self._columns(t))
+        view = self.current_view()
+        cols = self._columns(t)
+        extra = view.column if view.column and view.column not in (*cols, "index") else ""
+        pg = t.table.page(self.order, self.page, self.page_size, cols + ([extra] if extra else []))
         self.page = pg.number
         self._shown = [(r, str(t.table.ids[r])) for r in pg.rows]
-        self._labels = [self._row_text(t, r, cells) for r, cells in zip(pg.rows, pg.cells, strict=True)]
-        view = self.current_view()
+        self._labels = []
+        self._hints = []
+        for r, cells in zip(pg.rows, pg.cells, strict=True):
+            label, hint = self._row_text(t, r, cells, extra)
+            self._labels.append(label)
+            self._hints.append(hint)
         sort = (self._title_of(view.column) + (" ↓" if view.descending else " ↑")) if view.column else (
             view.sort if self.saved is not None else "#")
         if not pg.total:
@@ -354,46 +362,88 @@ class TablePanel:
             head = (f"**{pg.total} {self.title}** · sorted by {sort} · page {pg.number + 1}/{pg.count} "
                     f"(rows {pg.start + 1}–{pg.start + len(pg.rows)})")
         if t.labels:
-            head += "\n\nrow: id · per model ✓/✗ best IoU Δθ reason"
+            head += (f"\n\nrow: # · id · ✓/✗ and best IoU per model ({', '.join(t.labels)})"
+                     + (f" · {self._title_of(extra)}" if extra else "") + "; click a row to open it")
         self.w_head.content = head
         self._label_rows()
 
-    def _row_text(self, t: TriageTable, row: int, cells: tuple[str, ...]) -> str:
+    def _row_text(self, t: TriageTable, row: int, cells: tuple[str, ...], extra: str) -> tuple[str, str]:
+        """A row's button label (short: one line of the panel) and its hover text (everything)."""
+        cols = t.table.columns
         sid = cells[0]
-        obj = str(t.table.columns["object"].values[row])
-        bits = [f"{int(t.table.columns['index'].values[row])} · {sid}"]
-        if obj and obj not in sid:
-            bits.append(f"obj {obj}")
-        rest = cells[1:]
+        label = [f"{int(cols['index'].values[row])} · {sid}"]
+        hint = [sid]
+        obj = str(cols["object"].values[row])
+        if obj:
+            hint.append(f"object {obj}" + (f", view {cols['view'].values[row]}" if cols["view"].values[row] else ""))
+        rest = cells[1:1 + 4 * len(t.labels)]
+        marks, ious = [], []
         for j, m in enumerate(t.labels):
             ok, iou, ang, reason = rest[4 * j:4 * j + 4]
             if iou != "–" or reason:
-                bits.append(f"{m} {ok} {iou} {ang} {reason}")
-        extra = [str(t.table.columns[k].values[row]) for k in ("suspect", "stale")]
-        if extra[0]:
-            bits.append(f"suspect: {extra[0]}")
-        if extra[1]:
-            bits.append(f"stale: {extra[1]}")
-        return " · ".join(bits)
+                marks.append(ok)
+                ious.append(iou)
+                hint.append(f"{m} {ok} IoU {iou} Δθ {ang} {reason}")
+            else:
+                marks.append("·")
+        if any(x != "·" for x in marks):
+            label.append("".join(marks) + " " + " ".join(ious))
+        if extra:
+            label.append(f"{cells[-1]}")
+            hint.append(f"{self._title_of(extra)}: {cells[-1]}")
+        sus, stale = (str(cols[k].values[row]) for k in ("suspect", "stale"))
+        if sus:
+            label.append("⚑ suspect")
+            hint.append(f"label suspect: {sus}")
+        if stale:
+            label.append("⚠ stale")
+            hint.append(f"stale: {stale}")
+        return " · ".join(label), " · ".join(hint)
+
+    def detail(self, sample_id: str) -> str:
+        """The open sample's row in full: one line per model (what a page row cannot fit)."""
+        t = self._table
+        row = None if t is None else t.table.row_of_id(sample_id)
+        if t is None or row is None or not t.labels:
+            return ""
+        c = t.table.columns
+        lines = [f"**open:** `{sample_id}`" + (f" · object `{c['object'].values[row]}`" if c["object"].values[row]
+                                              else ""),
+                 "", "| model | pass | IoU | Δθ | reason |", "|---|---|---|---|---|"]
+        for m in t.labels:
+            f = [c[f"{k}:{m}"] for k in ("pass", "iou", "dtheta", "reason")]
+            lines.append(f"| {m} | " + " | ".join(x.fmt(x.values[row]) for x in f) + " |")
+        sus, stale = str(c["suspect"].values[row]), str(c["stale"].values[row])
+        if sus:
+            lines.append(f"\nlabel suspect: {sus}")
+        if stale:
+            lines.append(f"\n⚠ stale: {stale}")
+        return "\n".join(lines)
 
     def _label_rows(self) -> None:
         labels = getattr(self, "_labels", [])
+        hints = getattr(self, "_hints", [])
         for k, b in enumerate(self.w_rows):
             if k < len(self._shown):
                 text = ("▶ " if self._shown[k][1] == self.current_id else "") + labels[k]
                 if b.label != text:
                     b.label = text
+                if b.hint != hints[k]:
+                    b.hint = hints[k]
                 if not b.visible:
                     b.visible = True
             elif b.visible:
                 b.visible = False
+        text = self.detail(self.current_id) if self.current_id else ""
+        if self.w_detail.content != text:
+            self.w_detail.content = text
 
     def _note(self, text: str) -> None:
         self.w_head.content = text
 
     def remove(self) -> None:
         for w in [self.w_view, self.w_sort, self.w_desc, self.w_object, self.w_reason, self.w_model, self.w_fail,
-                  self.w_dis, self.w_stale, self.w_name, self.w_save, self.w_head, self.w_pages, *self.w_rows]:
+                  self.w_dis, self.w_stale, self.w_name, self.w_save, self.w_head, self.w_pages, *self.w_rows, self.w_detail]:
             if w is not None:
                 w.remove()
 

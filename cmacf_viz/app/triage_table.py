@@ -182,10 +182,9 @@ class TriageTable:
             conf = np.stack([m.has & ~m.success & (m.reason != "no_gt") & np.isfinite(m.top_score)
                              & (m.top_score >= confident) for m in self.models], 1)
             need = min(min_models, k)
-            cand = np.flatnonzero((conf.sum(1) >= max(need, 1)))
+            cand = np.flatnonzero(conf.sum(1) >= max(need, 1))
             if len(cand) and all(m.top1 is not None for m in self.models):
-                keep = np.array([self._agree(int(i), conf[i], agree_iou) for i in cand], dtype=bool)
-                cand = cand[keep] if len(cand) else cand
+                cand = cand[self._agree(cand, conf[cand], agree_iou)]
             out["confident-miss"][cand] = True
             has_gt = np.stack([m.has & (m.reason != "no_gt") & (m.n_gt != 0) for m in self.models], 1)
             near = np.stack([np.nan_to_num(m.best_iou, nan=0.0) >= near_iou for m in self.models], 1)
@@ -195,15 +194,25 @@ class TriageTable:
             out["lint"] = np.isin(ids, np.asarray(bad, dtype=str)) if bad else out["lint"]
         return out
 
-    def _agree(self, i: int, conf: npt.NDArray[np.bool_], agree_iou: float) -> bool:
-        from cmacf_viz.core.iou import iou_matrix
+    def _agree(self, cand: npt.NDArray[np.int64], conf: npt.NDArray[np.bool_],
+               agree_iou: float) -> npt.NDArray[np.bool_]:
+        """For each candidate sample: do the top-1 grasps of its confidently failing models
+        overlap pairwise (IoU > ``agree_iou``)? One batched IoU per pair of models."""
+        from cmacf_viz.core.iou import RectSet, pair_ious
 
-        g = [m.top1[i] for m, c in zip(self.models, conf, strict=True) if c and m.top1 is not None]
-        g = [x for x in g if np.isfinite(x).all()]
-        if len(g) < 2:
-            return len(g) == int(conf.sum())
-        a = np.asarray(g, dtype=np.float64).reshape(-1, 5)
-        return bool(np.all(iou_matrix(a, a, mode="exact") > agree_iou))
+        tops = [m.top1[cand] for m in self.models]  # type: ignore[index]
+        fin = np.stack([np.isfinite(t).all(1) for t in tops], 1) & conf
+        ok = np.ones(len(cand), bool)
+        k = len(self.models)
+        for a in range(k):
+            for b in range(a + 1, k):
+                sel = np.flatnonzero(fin[:, a] & fin[:, b])
+                if len(sel):
+                    r = np.arange(len(sel))
+                    iou = pair_ious(RectSet.of(tops[a][sel]), RectSet.of(tops[b][sel]), r, r)
+                    ok[sel] &= iou > agree_iou
+        n_fin = fin.sum(1)
+        return ok & ((n_fin >= 2) | (n_fin == conf.sum(1)))
 
     def suspects(self) -> list[triage.Suspect]:
         """The suspects as :class:`triage.Suspect` (for code that wants the list)."""

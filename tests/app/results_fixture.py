@@ -10,7 +10,14 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from cmacf_viz.results import GRASP_FIELDS, PASS_COLUMNS, SCHEMA, ids_hash, write_summary, write_table
+from cmacf_viz.results import (
+    GRASP_FIELDS,
+    PASS_COLUMNS,
+    SCHEMA,
+    ids_hash,
+    write_summary,
+    write_table,
+)
 
 
 def write_results(out: Path, ids: Sequence[str], models: Sequence[str], *, best_iou: np.ndarray | None = None,

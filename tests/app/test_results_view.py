@@ -92,15 +92,16 @@ def test_viewer_triages_from_results_without_inference(tmp_path: Path, frames: P
         assert s.view.heatmap == "none"  # stored grasps first: no maps asked for
         assert app.wait_idle(30)
         # The triage is filled from the results before anything else happened.
-        ed.triage_table.refresh()
         assert ed.queue == ["frame002", "frame001"]  # "worst first": failures, worst first
-        labels = [b.label for b in ed.triage_table.w_rows if b.visible]
-        assert labels[0].startswith("2 · frame002") and "ggcnn ✗ 0.02" in labels[0]
+        rows = [b for b in ed.triage_table.w_rows if b.visible]
+        assert len(rows) == 2 and rows[0].label.startswith("2 · frame002 · ✗✗ 0.02 0.01")
+        assert "ggcnn ✗ IoU 0.02" in rows[0].hint and "label suspect: gt-unreached" in rows[0].hint
         assert "2 samples in triage" in ed.triage_table.w_head.content
         ed.triage_table.w_dis.value = True  # filter: models disagree
         assert ed.queue == ["frame001"]
         ed.triage_table.click(0)  # one click on a row opens that sample
         assert s.sample.id == "frame001"
+        assert "| grconvnet3 | ✓ | 0.40 |" in ed.triage_table.w_detail.content  # the open row in full
         assert app.wait_idle(30)
         # Its stored top-k are drawn, marked as from the results file; no network ran.
         pred = app.prediction("frame001", "ggcnn")

@@ -122,3 +122,24 @@ def test_column_sort_object_and_stale_filters() -> None:
     back = triage.View.from_json(triage.View("saved", column="reason:m", descending=True, object_id="o1",
                                              stale_only=True).to_json())
     assert (back.column, back.descending, back.object_id, back.stale_only) == ("reason:m", True, "o1", True)
+
+
+def test_confident_miss_agreement_matches_label_suspects() -> None:
+    """With the models' top-1 grasps, a confident miss needs them to agree (as label_suspects)."""
+    models = ["a", "b", "c"]
+    ids = [f"s{i:03d}" for i in range(200)]
+    rng = np.random.default_rng(3)
+    rows = [triage.EvalRow(sid, m, False, 0.1, 20.0, "iou", float(rng.choice([0.5, 0.9, 0.95])), 4, i)
+            for i, sid in enumerate(ids) for m in models]
+    base = rng.uniform(40, 60, (200, 2))
+    top: dict[str, dict[str, np.ndarray]] = {}
+    cols = columns_from_rows(rows, ids)
+    for c in cols:  # near one another (agree) or scattered (disagree), sample by sample
+        jitter = np.where(rng.random((200, 1)) < 0.5, 1.0, 40.0) * rng.normal(size=(200, 2))
+        g = np.concatenate([base + jitter, np.zeros((200, 1)), np.full((200, 1), 20.0), np.full((200, 1), 8.0)], 1)
+        c.top1 = g
+        top[c.label] = {sid: g[i] for i, sid in enumerate(ids)}
+    t = TriageTable.build(ids, cols)
+    want = {s.id for s in triage.label_suspects(triage.Table.build(rows), top_grasps=top) if s.kind == "confident-miss"}
+    got = set(t.table.ids[t.suspect["confident-miss"]].tolist())
+    assert got == want and 0 < len(want) < 200
