@@ -5,7 +5,7 @@ five jaw sizes (:mod:`cmacf_viz.core.jawgroups`). Drawn line by line that is a g
 nobody can read, so the GT panel has modes (:data:`GT_MODES`):
 
 * ``all``: every line of the file as its own rectangle (what the file literally says);
-* ``thin outlines``: one 1-px outline per jaw group (its smallest jaw), with the jaw count;
+* ``thin outlines``: one 1-px outline per jaw group (its smallest jaw), with its jaw count;
 * ``jaw axes``: per group only the jaw axis and the two plates (smallest jaw): the lightest;
 * ``matched``: only the lines the shown models' best predictions were matched with
   (``ImageVerdict.best_gt``), as rectangles, with the count of their group;
@@ -14,9 +14,9 @@ nobody can read, so the GT panel has modes (:data:`GT_MODES`):
   Jacquard scene becomes 45 short strokes that do not cover each other (checked on the densest
   real sample, docs/labels.md).
 
-:func:`gt_layers` is pure (what to draw); :func:`draw_gt` sends it to a viser scene with stable
-node names (``<prefix>/rects`` one line-segment node, ``<prefix>/jaws/<k>`` count labels,
-updated in place rather than re-added: a re-added label is a remount in the browser).
+:func:`gt_layers` is pure (what to draw); :func:`draw_gt` sends it to a viser scene as one
+line-segment node, the jaw counts written in seven-segment strokes inside it (so they zoom with
+the image and cost no DOM element per group).
 """
 
 from __future__ import annotations
@@ -33,22 +33,57 @@ from cmacf_viz.core.jawgroups import JawGroups, group_outlines, jaw_groups
 GT_MODES = ("auto", "all", "thin outlines", "jaw axes", "matched")
 DEFAULT_GT_MODE = "auto"
 AUTO_MAX_LINES = 24  # the model panels switch to matched-only GT at the same count
-THICKNESS = {"all": 2.0, "thin outlines": 1.0, "jaw axes": 1.5, "matched": 2.0}
+THICKNESS = {"all": 2.0, "thin outlines": 1.0, "jaw axes": 2.0, "matched": 2.0}
 Z_RECTS = -0.002
-Z_LABELS = -0.0025
 
 
 @dataclass(frozen=True, slots=True)
 class GtLayers:
-    """What the GT panel shows in one mode: segments (pixels, ``(S, 2, 2)``), their screen
-    thickness, and one count label per drawn group of more than one jaw."""
+    """What the GT panel shows in one mode, in image pixels: the grasps' segments
+    ``(S, 2, 2)``, the jaw counts' digit strokes ``(C, 2, 2)`` and the screen thickness."""
 
     mode: str  # the resolved mode (never "auto")
     segments: npt.NDArray[np.float64]
+    count_segments: npt.NDArray[np.float64]
     thickness: float
-    label_uv: npt.NDArray[np.float64]  # (L, 2) pixels
-    label_text: tuple[str, ...]
+    counts: tuple[int, ...]  # the count drawn for each group that has one (2+ jaws)
     groups: JawGroups
+
+    def all_segments(self) -> npt.NDArray[np.float64]:
+        return np.concatenate([self.segments, self.count_segments]) if len(self.count_segments) else self.segments
+
+
+# Seven-segment strokes in a unit cell (x right, y down; width 0.55 of the height): digits
+# drawn as lines go into the same line node as the grasps (no label per group: 45 viser labels
+# are 45 DOM boxes that cover the scene, and they do not scale with the zoom as the image does).
+_W = 0.55
+_STROKES = {"a": ((0, 0), (_W, 0)), "b": ((_W, 0), (_W, 0.5)), "c": ((_W, 0.5), (_W, 1)), "d": ((0, 1), (_W, 1)),
+            "e": ((0, 0.5), (0, 1)), "f": ((0, 0), (0, 0.5)), "g": ((0, 0.5), (_W, 0.5))}
+_DIGITS = {"0": "abcdef", "1": "bc", "2": "abged", "3": "abgcd", "4": "fgbc", "5": "afgcd", "6": "afgedc",
+           "7": "abc", "8": "abcdefg", "9": "abcdfg"}
+
+
+def digit_segments(numbers: npt.ArrayLike, centres: npt.ArrayLike, height: float) -> npt.NDArray[np.float64]:
+    """Seven-segment strokes ``(S, 2, 2)`` writing each number upright, centred on its pixel."""
+    out = []
+    for n, (cx, cy) in zip(np.asarray(numbers).reshape(-1), np.asarray(centres, dtype=np.float64).reshape(-1, 2),
+                           strict=True):
+        text = str(int(n))
+        width = height * (_W * len(text) + 0.3 * (len(text) - 1))
+        x0, y0 = cx - width / 2, cy - height / 2
+        for k, ch in enumerate(text):
+            ox = x0 + k * height * (_W + 0.3)
+            out += [[(ox + a[0] * height, y0 + a[1] * height), (ox + b[0] * height, y0 + b[1] * height)]
+                    for a, b in (_STROKES[c] for c in _DIGITS[ch])]
+    return np.asarray(out, dtype=np.float64).reshape(-1, 2, 2)
+
+
+def count_height(grasps: npt.ArrayLike) -> float:
+    """Digit height in image pixels: about 1.1 % of the image's extent (11 px at 1024 px)."""
+    g = np.asarray(grasps, dtype=np.float64).reshape(-1, 5)
+    ok = valid_mask(g) if len(g) else np.zeros(0, dtype=bool)
+    extent = float(np.max(np.abs(g[ok, :2]))) if ok.any() else 640.0
+    return float(np.clip(0.011 * max(extent, 640.0), 7.0, 16.0))
 
 
 def resolve_mode(mode: str, grasps: npt.ArrayLike) -> str:
@@ -88,68 +123,49 @@ def axis_segments(grasps: npt.ArrayLike) -> npt.NDArray[np.float64]:
 
 
 def gt_layers(grasps: npt.ArrayLike, mode: str = DEFAULT_GT_MODE, matched: npt.ArrayLike = (),
-              groups: JawGroups | None = None) -> GtLayers:
+              groups: JawGroups | None = None, digit_height: float | None = None) -> GtLayers:
     """What to draw for ``grasps`` (``(N, 5)``, the sample's GT rows) in ``mode``.
 
-    ``matched``: GT row indices the shown models were matched with (``matched`` mode)."""
+    ``matched``: GT row indices the shown models were matched with (``matched`` mode). Each
+    drawn group of 2+ jaws gets its count just beyond its second jaw end."""
     g = np.asarray(grasps, dtype=np.float64).reshape(-1, 5)
     groups = jaw_groups(g) if groups is None else groups
     resolved = resolve_mode(mode, g)
-    empty = np.zeros((0, 2))
+    h = count_height(g) if digit_height is None else float(digit_height)
+    none = np.zeros((0, 2, 2))
     if resolved == "all":
-        return GtLayers(resolved, rect_pixel_segments(g), THICKNESS[resolved], empty, (), groups)
+        return GtLayers(resolved, rect_pixel_segments(g), none, THICKNESS[resolved], (), groups)
     if resolved == "matched":
         rows = sorted({int(i) for i in np.asarray(matched, dtype=np.int64).reshape(-1) if 0 <= int(i) < len(g)})
         shown = g[rows] if rows else g[:0]
-        ok = valid_mask(shown) if len(shown) else np.zeros(0, dtype=bool)
-        sizes = [len(groups.of(r)) for r, good in zip(rows, ok, strict=True) if good]
-        uv = shown[ok, :2] if len(shown) else empty
-        keep = [k for k, s in enumerate(sizes) if s > 1]
-        return GtLayers(resolved, rect_pixel_segments(shown), THICKNESS[resolved], uv[keep],
-                        tuple(f"×{sizes[k]}" for k in keep), groups)
-    outlines = group_outlines(g, groups, jaw="min")
-    ok = valid_mask(outlines) if len(outlines) else np.zeros(0, dtype=bool)
-    sizes = groups.sizes
-    multi = ok & (sizes > 1)
-    segs = rect_pixel_segments(outlines) if resolved == "thin outlines" else axis_segments(outlines)
-    # The count sits at the first jaw end (outside the plate), where it covers least.
-    o = outlines[multi]
-    ax = np.stack([np.cos(o[:, 2]), -np.sin(o[:, 2])], axis=1) * (o[:, 3] / 2 + 4)[:, None]
-    return GtLayers(resolved, segs, THICKNESS[resolved], o[:, :2] + ax,
-                    tuple(f"×{int(s)}" for s in sizes[multi]), groups)
-
-
-def draw_gt(scene, prefix: str, grasps: npt.ArrayLike, plane: ImagePlane, color: tuple[int, int, int], *,
-            mode: str = DEFAULT_GT_MODE, matched: npt.ArrayLike = (), visible: bool = True,
-            labels: dict | None = None) -> tuple[GtLayers, dict]:
-    """Draw the GT of one panel: ``<prefix>/rects`` and the count labels ``<prefix>/jaws/<k>``.
-
-    ``labels`` (name -> handle, from the previous call) are updated in place and hidden when
-    not needed. Returns what was drawn and the label handles for the next call."""
-    labels = {} if labels is None else labels
-    layers = gt_layers(grasps, mode, matched)
-    name = f"{prefix}/rects"
-    if len(layers.segments) == 0:
-        scene.remove_by_name(name)
+        sizes = np.array([len(groups.of(r)) for r in rows], dtype=np.int64)
+        segs = rect_pixel_segments(shown)
     else:
-        segs = plane.pixel_to_world(layers.segments, plane.centre[2] + Z_RECTS).astype(np.float32)
-        scene.add_line_segments(name, segs, segment_colors(len(segs), color), thickness=layers.thickness,
-                                thickness_units="screen", visible=visible)
-    used = set()
-    for k, (uv, text) in enumerate(zip(layers.label_uv, layers.label_text, strict=True)):
-        lname = f"{prefix}/jaws/{k}"
-        p = plane.pixel_to_world(uv, plane.centre[2] + Z_LABELS)
-        h = labels.get(lname)
-        if h is None:
-            labels[lname] = scene.add_label(lname, text, position=p, anchor="center-center",
-                                            font_screen_scale=0.55, visible=visible)
-        else:
-            h.text, h.position, h.visible = text, p, visible
-        used.add(lname)
-    for lname, h in labels.items():
-        if lname not in used and h.visible:
-            h.visible = False
-    return layers, labels
+        shown = group_outlines(g, groups, jaw="min")
+        sizes = groups.sizes
+        segs = rect_pixel_segments(shown) if resolved == "thin outlines" else axis_segments(shown)
+    ok = valid_mask(shown) if len(shown) else np.zeros(0, dtype=bool)
+    multi = ok & (sizes > 1)
+    o = shown[multi]
+    # Beyond the end1 jaw end, along the axis, clear of the plate.
+    ax = np.stack([np.cos(o[:, 2]), -np.sin(o[:, 2])], axis=1) * (o[:, 3] / 2 + 0.9 * h)[:, None]
+    counts = tuple(int(n) for n in sizes[multi])
+    return GtLayers(resolved, segs, digit_segments(counts, o[:, :2] + ax, h), THICKNESS[resolved], counts, groups)
+
+
+def draw_gt(scene, name: str, grasps: npt.ArrayLike, plane: ImagePlane, color: tuple[int, int, int], *,
+            mode: str = DEFAULT_GT_MODE, matched: npt.ArrayLike = (), visible: bool = True) -> GtLayers:
+    """Draw the GT of one panel as ONE line-segment node ``name`` (grasps and jaw counts);
+    removed when there is nothing to draw. Returns what was drawn."""
+    layers = gt_layers(grasps, mode, matched)
+    segs = layers.all_segments()
+    if len(segs) == 0:
+        scene.remove_by_name(name)
+        return layers
+    world = plane.pixel_to_world(segs, plane.centre[2] + Z_RECTS).astype(np.float32)
+    scene.add_line_segments(name, world, segment_colors(len(world), color), thickness=layers.thickness,
+                            thickness_units="screen", visible=visible)
+    return layers
 
 
 def burn_rows(grasps: npt.ArrayLike, mode: str = DEFAULT_GT_MODE) -> npt.NDArray[np.float64]:
@@ -161,5 +177,5 @@ def burn_rows(grasps: npt.ArrayLike, mode: str = DEFAULT_GT_MODE) -> npt.NDArray
     return group_outlines(g, jaw_groups(g), jaw="min")
 
 
-__all__ = ["AUTO_MAX_LINES", "DEFAULT_GT_MODE", "GT_MODES", "GtLayers", "axis_segments", "burn_rows", "draw_gt",
-           "gt_layers", "rect_pixel_segments", "resolve_mode"]
+__all__ = ["AUTO_MAX_LINES", "DEFAULT_GT_MODE", "GT_MODES", "GtLayers", "axis_segments", "burn_rows", "digit_segments",
+           "draw_gt", "gt_layers", "rect_pixel_segments", "resolve_mode"]

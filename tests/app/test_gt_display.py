@@ -58,53 +58,53 @@ def rig(tmp_path: Path, server, jacquard_samples: Path):
 
 def test_modes_on_the_densest_real_scene(jacquard_samples: Path) -> None:
     g = LabelFile.read(jacquard_samples / DENSE_OBJECT / f"{DENSE_VIEW}_{DENSE_OBJECT}_grasps.txt").grasps()
-    assert len(g) == 186 and len(jaw_groups(g)) == 45
-    multi = int((jaw_groups(g).sizes > 1).sum())
+    groups = jaw_groups(g)
+    assert len(g) == 186 and len(groups) == 45
+    multi = int((groups.sizes > 1).sum())
+    assert multi == 44
     layers = {m: gtdisplay.gt_layers(g, m, matched=[0, 7, 7]) for m in gtdisplay.GT_MODES}
     assert layers["auto"].mode == "jaw axes"  # dense: the default draws axes
-    assert len(layers["all"].segments) == 4 * 186 and not layers["all"].label_text
-    assert len(layers["thin outlines"].segments) == 4 * 45 and len(layers["thin outlines"].label_text) == multi
-    assert len(layers["jaw axes"].segments) == 3 * 45 and len(layers["jaw axes"].label_text) == multi
-    assert len(layers["matched"].segments) == 4 * 2  # rows 0 and 7 (7 given twice)
+    assert len(layers["all"].segments) == 4 * 186 and not layers["all"].counts
+    assert len(layers["thin outlines"].segments) == 4 * 45 and len(layers["thin outlines"].counts) == multi
+    assert len(layers["jaw axes"].segments) == 3 * 45 and len(layers["jaw axes"].counts) == multi
+    # "5" is 5 strokes, "2" 5, "3" 5, "4" 4: the counts are written, one stroke set per group.
+    strokes = {2: 5, 3: 5, 4: 4, 5: 5}
+    assert len(layers["jaw axes"].count_segments) == sum(strokes[n] for n in layers["jaw axes"].counts)
+    assert sorted(layers["jaw axes"].counts) == sorted(int(n) for n in groups.sizes if n > 1)
+    assert len(layers["matched"].segments) == 4 * 2 and layers["matched"].counts == (5, 5)  # rows 0 and 7
     assert layers["thin outlines"].thickness < layers["all"].thickness
     # A sparse frame keeps every rectangle by default.
     assert gtdisplay.resolve_mode("auto", g[:20]) == "all"
 
 
-def _gt_nodes(tab) -> tuple[int, set[str]]:
-    """Segments of the GT panel's line node, and the visible count labels, as last sent."""
-    seg = next((m for m in reversed(tab.messages) if getattr(m, "name", None) == "/panels/gt/rects"
-                and type(m).__name__ in ("LineSegmentsMessage", "RemoveSceneNodeMessage")), None)
-    seg = seg if type(seg).__name__ == "LineSegmentsMessage" else None
-    visible: dict[str, bool] = {}
-    for m in tab.messages:
-        name = getattr(m, "name", "") or ""
-        if not name.startswith("/panels/gt/jaws/"):
-            continue
-        if type(m).__name__ == "LabelMessage":
-            visible[name] = True  # created visible unless a visibility message follows
-        elif type(m).__name__ == "SetSceneNodeVisibilityMessage":
-            visible[name] = m.visible
-        elif type(m).__name__ == "RemoveSceneNodeMessage":
-            visible.pop(name, None)
-    return (0 if seg is None else len(seg.props.points)), {n for n, v in visible.items() if v}
+def test_digits_are_seven_segment_strokes() -> None:
+    one = gtdisplay.digit_segments([1], [[100, 50]], 10.0)
+    assert one.shape == (2, 2, 2) and np.allclose(one[:, :, 0], 100 + 0.55 * 10 / 2)  # "1": right side
+    eight = gtdisplay.digit_segments([8], [[0, 0]], 10.0)
+    assert len(eight) == 7 and np.allclose([eight[..., 1].min(), eight[..., 1].max()], [-5, 5])
+    assert len(gtdisplay.digit_segments([12], [[0, 0]], 10.0)) == 2 + 5
+
+
+def _gt_segments(tab) -> int:
+    """Segments of the GT panel's line node as last sent (0 once removed)."""
+    m = next((m for m in reversed(tab.messages) if getattr(m, "name", None) == "/panels/gt/rects"
+              and type(m).__name__ in ("LineSegmentsMessage", "RemoveSceneNodeMessage")), None)
+    return len(m.props.points) if type(m).__name__ == "LineSegmentsMessage" else 0
 
 
 def test_display_dropdown_changes_the_scene(rig) -> None:
     s, tab = rig.session, rig.tab
-    n, labels = _gt_nodes(tab)
-    multi = int((jaw_groups(rig.editor.grasps()).sizes > 1).sum())
-    assert multi == 44
-    assert n == 3 * 45 and len(labels) == multi  # default (auto): jaw axes, a count per group of 2+
+    g = rig.editor.grasps()
+    want = {m: len(gtdisplay.gt_layers(g, m).all_segments()) for m in gtdisplay.GT_MODES}
+    assert _gt_segments(tab) == want["auto"] == want["jaw axes"]  # the default on a dense scene
+    assert want["jaw axes"] > 3 * 45  # ... with the jaw counts
     s.gt_mode_dd.value = "all"
-    n, labels = _gt_nodes(tab)
-    assert n == 4 * 186 and not labels
+    assert _gt_segments(tab) == 4 * 186
     s.gt_mode_dd.value = "thin outlines"
-    n, labels = _gt_nodes(tab)
-    assert n == 4 * 45 and len(labels) == multi
-    s.gt_mode_dd.value = "matched"  # no model shown: nothing matched
-    n, labels = _gt_nodes(tab)
-    assert n == 0 and not labels
+    assert _gt_segments(tab) == want["thin outlines"] > 4 * 45
+    s.gt_mode_dd.value = "matched"  # no model shown: nothing matched, the node goes
+    assert _gt_segments(tab) == 0
+    assert "/panels/gt/rects" in s._panel_nodes["gt"]
 
 
 def test_group_drag_moves_every_jaw_line_in_one_step(rig) -> None:

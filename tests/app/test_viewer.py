@@ -290,10 +290,13 @@ def test_real_jacquard_views(jacquard_samples, server, small_predictors) -> None
         settle(app)
         assert s.sample.shape == (1024, 1024)
         gt = tab.last("LineSegmentsMessage", "/panels/gt/rects")
-        # 127 lines, 39 jaw groups: by default (dense) one jaw axis + two plates per group.
-        from cmacf_viz.core.jawgroups import jaw_groups
+        # 127 lines, 39 jaw groups: by default (dense) one jaw axis + two plates per group, and
+        # each group's jaw count in seven-segment strokes.
+        from cmacf_viz.app.gtdisplay import gt_layers
 
-        assert gt.props.points.shape[0] == 3 * len(jaw_groups(s.sample.grasps)) == 3 * 39
+        layers = gt_layers(s.sample.grasps)
+        assert len(layers.segments) == 3 * 39 and len(layers.counts) == 36
+        assert gt.props.points.shape[0] == len(layers.segments) + len(layers.count_segments)
         pts = tab.last("PointCloudMessage", "/cloud/points").props.points
         assert 10_000 < len(pts) <= 20_000
         assert "overlays 1/1 ready" in s.status.content
