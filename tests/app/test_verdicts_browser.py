@@ -5,7 +5,8 @@ serve``): panel ``fixed`` is tests/app/verdict_fixture.py's predictor (rank 1 pa
 rank 2 is on the background, rank 3 is 45° off), panel ``ggcnn`` a real, untrained torch GG-CNN.
 Checked: the scene state the server sent (node names, colours, label texts), the rendered
 pixels, the legend and colour bar in the page, a click on a failing prediction, and the
-threshold selector. The screenshot goes to ``tmp_path`` only.
+threshold selector. Screenshots go to ``tmp_path``; ``viewer-verdicts.png`` to ``shots_dir``
+(docs/img only under ``CMACF_DOCS_SHOTS=1``).
 """
 
 from __future__ import annotations
@@ -99,7 +100,7 @@ def served(small_predictors):
     server.stop()
 
 
-def test_pass_and_fail_marks_in_chromium(served, tmp_path) -> None:
+def test_pass_and_fail_marks_in_chromium(served, tmp_path, shots_dir) -> None:
     app, url = served
     with browser_page() as page:
         open_viewer(page, url)
@@ -175,6 +176,11 @@ def test_pass_and_fail_marks_in_chromium(served, tmp_path) -> None:
         page.get_by_text("Verdicts & legend").scroll_into_view_if_needed()
         page.wait_for_timeout(800)
         save_small_png(page_png(page), tmp_path / "legend.png", width=1280)
+        # For the docs: back at 0.25 (one pass, two fails) with the legend and colour bar in view.
+        s.verdict_ui.threshold_dd.value = "0.25"
+        wait_text(page, "IoU > 0.25", timeout=30)
+        page.wait_for_timeout(1200)
+        save_small_png(page_png(page), shots_dir / "viewer-verdicts.png")  # docs/img only for docs-shots
         print("screenshots:", tmp_path)
 
 
