@@ -223,6 +223,7 @@ class LabelFile:
         replace: Mapping[int, npt.ArrayLike] | None = None,
         delete: Iterable[int] = (),
         append: Iterable[npt.ArrayLike] = (),
+        replace_text: Mapping[int, str] | None = None,
     ) -> LabelFile:
         """A new file with entries replaced, deleted and appended (indices are this file's).
 
@@ -230,7 +231,10 @@ class LabelFile:
         and trailing whitespace and terminators of its old lines; a replacement equal to the
         current grasp is a no-op. New entries go after the last entry and copy its whitespace;
         if the file ended without a final newline, the line before them gains one and the new
-        last line again has none.
+        last line again has none. ``replace_text`` gives, for some replaced entries, the text a
+        person typed for them (see :func:`parse_entry_text`): written as typed (stripped, the
+        old lines' whitespace and terminators kept) instead of in our number format; it must
+        parse to the replacement grasp (ValueError otherwise).
         """
         replace = dict(replace or {})
         delete = set(delete)
@@ -241,6 +245,12 @@ class LabelFile:
         if set(replace) & delete:
             raise ValueError(f"entries both replaced and deleted: {sorted(set(replace) & delete)}")
         new_rows = [_checked_grasp(g, "append") for g in append]
+        typed = dict(replace_text or {})
+        for i, text in typed.items():
+            if i not in replace:
+                raise ValueError(f"replace_text[{i}] without a replacement grasp")
+            if not same_entry(parse_entry_text(self.format, text, self.path), _checked_grasp(replace[i], "replace")):
+                raise ValueError(f"replace_text[{i}] {text!r} does not give the replacement grasp")
 
         out: list[list[str]] = []
         is_entry: list[bool] = []
@@ -261,7 +271,8 @@ class LabelFile:
                 if e.valid and np.array_equal(g, e.grasp):
                     out.append(list(chunk.lines))
                 else:
-                    out.append(_restyle(self._format_lines(g), chunk.lines, None, self.newline))
+                    bodies = entry_text_lines(self.format, typed[e.index]) if e.index in typed else self._format_lines(g)
+                    out.append(_restyle(bodies, chunk.lines, None, self.newline))
             else:
                 out.append(list(chunk.lines))
             is_entry.append(True)
@@ -328,7 +339,7 @@ def parse_entry_text(fmt: str, text: str, path: str | Path = "<input>") -> Float
     finite, positive-size entry: what a fix in the editor must be."""
     p = Path(path)
     if fmt == "cornell":
-        parts = [s.strip() for s in re.split(r"[\n;|]", text) if s.strip()]
+        parts = entry_text_lines(fmt, text)
         if len(parts) != 4:
             raise LabelParseError(p, f"a Cornell rectangle is 4 corner lines 'x y', got {len(parts)}", 1)
         corners = np.asarray([_numbers(p, k + 1, s.split(), 2, "x y") for k, s in enumerate(parts)])
@@ -348,6 +359,20 @@ def parse_entry_text(fmt: str, text: str, path: str | Path = "<input>") -> Float
     if not (np.all(np.isfinite(g)) and bool(valid_mask(g[None])[0])):
         raise LabelParseError(p, "not a valid grasp (non-finite values or zero size)", 1)
     return np.asarray(g, dtype=np.float64)
+
+
+def entry_text_lines(fmt: str, text: str) -> list[str]:
+    """The file lines of an entry typed as ``text`` (Cornell: its 4 corner lines, which may be
+    typed separated by newlines, ``;`` or ``|``; the others: one line), stripped."""
+    if fmt == "cornell":
+        return [part.strip() for part in re.split(r"[\n;|]", text) if part.strip()]
+    return [text.strip()]
+
+
+def same_entry(a: FloatArray, b: FloatArray) -> bool:
+    """The same grasp up to float noise and the angle's period (pi)."""
+    d_ang = abs((float(a[2]) - float(b[2]) + math.pi / 2) % math.pi - math.pi / 2)
+    return bool(np.allclose(a[[0, 1, 3, 4]], b[[0, 1, 3, 4]], rtol=0, atol=1e-6) and d_ang < 1e-6)
 
 
 def split_lines(text: str) -> list[str]:

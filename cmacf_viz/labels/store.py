@@ -24,11 +24,13 @@ its entry: while no edit touches that row, every render copies its raw bytes at 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import fcntl
 import hashlib
 import math
 import os
 import threading
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -44,6 +46,7 @@ from cmacf_viz.data.labelfile import (
     encode_text,
     guess_label_format,
     parse_entry_text,
+    same_entry,
 )
 from cmacf_viz.data.sample import DataError, Dataset, LabelParseError
 from cmacf_viz.labels.atomic import atomic_write_bytes, remove_stale_temps
@@ -140,13 +143,35 @@ def label_format(dataset_format: str, path: Path) -> str:
     return dataset_format if dataset_format in FORMATS else guess_label_format(path)
 
 
+TYPED = "typed:"  # Row.source of a line fixed by typing it: the text follows
+
+
+def typed_texts(fmt: str, state: SampleState, replaced: Iterable[int]) -> dict[int, str]:
+    """Entries of the base file that a fix replaced with typed text and that still hold the
+    grasp that text gives (a later drag of the row makes it an ordinary re-written entry)."""
+    out = {}
+    for r in state.rows:
+        if r.origin in replaced and r.source.startswith(TYPED):
+            text = r.source[len(TYPED):]
+            try:
+                g = parse_entry_text(fmt, text)
+            except LabelParseError:
+                continue
+            if same_entry(g, r.array()):
+                out[r.origin] = text
+    return out
+
+
 def render(base: LabelFile, base_state: SampleState, state: SampleState) -> str:
-    """The label file text for ``state``: ``base`` with only the changed entries re-written."""
+    """The label file text for ``state``: ``base`` with only the changed entries re-written
+    (a fixed line as it was typed)."""
     ch = changes_against(base_state, state)
     if ch.empty:
         return base.render()
     try:
-        return base.with_changes(replace=ch.replace, delete=ch.delete, append=ch.append).render()
+        typed = typed_texts(base.format, state, ch.replace)
+        return base.with_changes(replace=ch.replace, delete=ch.delete, append=ch.append,
+                                 replace_text=typed).render()
     except (ValueError, IndexError) as exc:
         raise EditRejected(f"{base.path}: cannot write this label: {exc}") from exc
 
@@ -301,6 +326,10 @@ class LabelStore:
             if base_version != snap.version:
                 raise StaleEdit(sample, base_version, snap)
             new = apply_op(snap.state, op)
+            if op.get("kind") == "replace" and isinstance(op.get("text"), str):  # a fix: write it as typed
+                rows = list(new.rows)
+                rows[op["index"]] = dataclasses.replace(rows[op["index"]], source=TYPED + op["text"])
+                new = dataclasses.replace(new, rows=tuple(rows))
             return self._commit(sample, op, new, client)
 
     def restore(self, sample: str, state: SampleState, base_version: int, client: str,

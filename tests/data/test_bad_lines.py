@@ -15,6 +15,7 @@ from cmacf_viz.cli import app
 from cmacf_viz.data.cornell import CornellDataset
 from cmacf_viz.data.jacquard import JacquardDataset
 from cmacf_viz.data.labelfile import LabelFile, parse_entry_text, split_lines
+from cmacf_viz.labels.history import History
 from cmacf_viz.labels.lint import lint_path
 from cmacf_viz.labels.state import EditRejected
 from cmacf_viz.labels.store import LabelStore
@@ -70,8 +71,12 @@ def test_jacquard_bad_line_keeps_the_good_part(jacquard_copy: tuple[Path, Path, 
         assert ack.record.op["kind"] == "replace" and ack.record.op["fix_line"] == 3
         assert _lines(out)[2] == b"470.14815;253.89551;68.2615;25.5;25.5\r\n"
         assert store.findings(sid) == []
+        History(store).undo("t")  # undoing the fix brings the bad line back, byte for byte
+        assert _lines(out)[2] == bad and [f.line for _, f in store.findings(sid)] == [3]
+        History(store).redo("t")
+        assert _lines(out)[2] == b"470.14815;253.89551;68.2615;25.5;25.5\r\n"
     with LabelStore(ds, tmp_path / "ov") as again:  # the fix is in the journal: it survives
-        assert again.findings(sid) == [] and again.snapshot(sid).version == 3
+        assert again.findings(sid) == [] and again.snapshot(sid).version == 5
     assert labels.read_bytes().splitlines(keepends=True)[2] == bad  # the dataset is untouched (overlay)
 
 
@@ -85,6 +90,7 @@ def cornell_copy(shared_data: Path, tmp_path: Path) -> tuple[Path, Path]:
     imgs = shared_data / "cornell-images" / "01"
     shutil.copyfile(imgs / "pcd0100r.png", scene / "pcd0132r.png")
     shutil.copyfile(imgs / "pcd0100d.tiff", scene / "pcd0132d.tiff")
+    shutil.copyfile(src, scene / "pcd0132cpos.txt.orig")  # not a label file name: ignored by the reader
     lines = _lines(src)
     lines[5] = b"271 3l4 \n"
     cpos = scene / "pcd0132cpos.txt"
@@ -111,15 +117,16 @@ def test_cornell_bad_corner_spoils_only_its_rectangle(cornell_copy: tuple[Path, 
         assert written[8:12] == original[8:12] and len(written) == 16
         ack = store.fix_line(s.id, 1, "270 288.92\n271 314\n296 313\n295 287.92", 2, "t")
         assert ack.file_written
-        fixed = split_lines(store.target_path(s.id).read_text())
-        # Written as the editor writes any rectangle: its corners, 3 decimals, the old lines'
-        # trailing spaces and terminators; the other lines as they were.
-        assert [ln.endswith(" \n") for ln in fixed[4:8]] == [True, True, True, False]
-        assert fixed[:4] != original[:4] and [ln.encode() for ln in fixed[8:]] == written[8:]
+        fixed = _lines(store.target_path(s.id))
+        # Written as typed, in the old lines' whitespace and terminators: here the original bytes.
+        assert fixed[4:8] == _lines(root / "01" / "pcd0132cpos.txt.orig")[4:8] and fixed[8:] == written[8:]
         back = LabelFile.read(store.target_path(s.id))
         assert back.findings == [] and back.n_valid == 3
-        typed = parse_entry_text("cornell", "270 288.92\n271 314\n296 313\n295 287.92")
-        assert np.allclose(back.grasps()[1], typed, atol=0.01)
+        # A later edit of that rectangle re-writes it like any other (the typed text no longer holds).
+        store.edit(s.id, {"kind": "set", "index": 1, "fields": {"x": 290.0}}, 3, "t")
+        moved = _lines(store.target_path(s.id))
+        assert moved[4:8] != fixed[4:8] and moved[8:] == fixed[8:]
+        assert abs(LabelFile.read(store.target_path(s.id)).grasps()[1, 0] - 290.0) < 0.01
 
 
 def test_lint_lists_every_finding(jacquard_copy: tuple[Path, Path, bytes], cornell_copy: tuple[Path, Path],

@@ -232,6 +232,10 @@ def test_bad_line_survives_edits_and_can_be_fixed(tmp_path: Path) -> None:
     assert [f.line for f in moved.findings] == [2]
     fixed = lf.with_changes(replace={1: parse_entry_text("jacquard", " 1;2;3;4;5 ")})
     assert fixed.render() == "1;2;3;4;5\r\n1.0;2.0;3.0;4.0;5.0  \r\n6;7;8;9;10" and not fixed.findings
+    typed = lf.with_changes(replace={1: parse_entry_text("jacquard", "1;2;3;4;5")}, replace_text={1: " 1;2;3;4;5 "})
+    assert typed.render() == "1;2;3;4;5\r\n1;2;3;4;5  \r\n6;7;8;9;10"  # as typed, old whitespace
+    with pytest.raises(ValueError, match="does not give"):
+        lf.with_changes(replace={1: [1.0, 2.0, 0.0, 4.0, 5.0]}, replace_text={1: "1;2;3;4;5"})
     # A Cornell rectangle cut short at the end of a file without a final newline.
     cl = LabelFile.parse("0 0\n4 0\n4 2\n0 2\n1 1\n2 2", tmp_path / "pcd0001cpos.txt", "cornell")
     g = parse_entry_text("cornell", "10 10\n20 10\n20 14\n10 14")
