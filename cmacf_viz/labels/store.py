@@ -18,7 +18,8 @@ acknowledged state, which repairs a crash between steps 5 and 6.
 
 A line of the base file that does not parse is an invalid (NaN) row of the state whose origin is
 its entry: while no edit touches that row, every render copies its raw bytes at its place; a fix
-(:meth:`LabelStore.fix_line`) is an ordinary journaled ``replace`` of that row.
+(:meth:`LabelStore.fix_line`) is an ordinary journaled ``replace`` of that row, written as the
+person typed it (the row's source is ``typed:<text>`` while its grasp is what the text says).
 """
 
 from __future__ import annotations
