@@ -13,6 +13,7 @@ Figures printed side by side with the per-row Python path the app used before
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -138,7 +139,7 @@ def bench_serve(n: int, k: int, tmp: Path) -> dict[str, float]:
     rdir = tmp / f"res{k}"
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     try:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         entries, loaded = stored.results_for_serve([rdir], ds, [], model_color)
         t_read = ms(t0)
         editing = make_editor_factory(ds, overlay=tmp / f"overlay{k}", announce=False)
@@ -150,6 +151,7 @@ def bench_serve(n: int, k: int, tmp: Path) -> dict[str, float]:
         ed = app.sessions[sc.client.client_id].editor
         assert len(ed.queue) > 0, "triage empty"
         t_ready = ms(t0)
+        cpu_ready = (time.process_time() - c0) * 1e3
         # A second tab: the table is built already, only its pages are made.
         t1 = time.perf_counter()
         sc2 = synthetic_client(server)
@@ -170,7 +172,8 @@ def bench_serve(n: int, k: int, tmp: Path) -> dict[str, float]:
         editing.close()
     finally:
         server.stop()
-    return {"read_results_ms": t_read, "app_ms": t_app, "triage_ready_ms": t_ready, "second_tab_ms": t_second,
+    return {"read_results_ms": t_read, "app_ms": t_app, "triage_ready_ms": t_ready,
+            "triage_ready_cpu_ms": cpu_ready, "second_tab_ms": t_second,
             "gui_sort_ms": t_sort_gui, "gui_filter_ms": t_filter_gui, "gui_next_page_ms": t_page_gui,
             "live_inference_calls": calls, "queue_len": len(ed.queue)}
 
@@ -200,8 +203,10 @@ def main() -> None:
               f"{m['python_rows_table_view_ms']:.0f} ms vs numpy view {m['view_worst_first_ms']:.1f} ms "
               f"({m['python_rows_table_view_ms'] / max(m['view_worst_first_ms'], 1e-3):.0f}x)")
     for k, (_m, s) in runs.items():
-        print(f"{k} model(s): serve --results triage ready in {s['triage_ready_ms'] / 1e3:.2f} s (target ≤ 3 s), "
+        print(f"{k} model(s): serve --results triage ready in {s['triage_ready_ms'] / 1e3:.2f} s wall, "
+              f"{s['triage_ready_cpu_ms'] / 1e3:.2f} s CPU of this process (target ≤ 3 s), "
               f"live inference calls {s['live_inference_calls']:.0f}")
+    print(f"load average while it ran: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (wall times scale with it)")
 
 
 if __name__ == "__main__":

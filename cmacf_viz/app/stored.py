@@ -41,7 +41,7 @@ class StoredModel:
     checkpoint: str | None
     checkpoint_hash: str
     folder: Path
-    results: Any  # cmacf_viz.results.Results
+    results: Any  # app.results_columns.ResultsColumns
     row_of: npt.NDArray[np.int64]  # dataset index -> row in ``results`` (-1: none)
     columns: ModelColumns
     label_source: str = "original"
@@ -85,19 +85,23 @@ def load_results(folders: Sequence[str | Path], ids: Sequence[str], *,
 
     ``loaded``: label -> (checkpoint path or None, untrained) of the models the viewer runs, to
     compare checkpoint hashes. Raises ``ResultsError`` naming the file for a bad folder."""
-    from cmacf_viz.results import file_hash, ids_hash, read_results
+    import pyarrow as pa
+
+    from cmacf_viz.app.results_columns import matches, read_columns
+    from cmacf_viz.results import file_hash, ids_hash
 
     t0 = time.perf_counter()
     out = LoadedResults()
+    ids = list(ids)
     n = len(ids)
-    ids_arr = np.asarray(list(ids), dtype=str)
-    here = ids_hash(ids_arr.tolist())
+    ids_pa = pa.array(ids, type=pa.string())
+    here = ids_hash(ids)
     pos: dict[str, int] | None = None
     loaded = dict(loaded or {})
     hashes: dict[str, str] = {}
     taken: set[str] = set()
     for folder in folders:
-        res = read_results(folder)
+        res = read_columns(folder)
         folder = Path(res.path)
         summary = res.summary
         mtime = (folder / "per_sample.parquet").stat().st_mtime if (folder / "per_sample.parquet").exists() else 0.0
@@ -106,19 +110,13 @@ def load_results(folders: Sequence[str | Path], ids: Sequence[str], *,
             out.notes.append(f"{folder}: computed on another dataset (ids hash {summary.get('ids_hash')} ≠ "
                              f"{here}): its rows are flagged stale")
         src = str(summary.get("label_source", "original"))
-        sids = res.columns["sample_id"]
-        idx = res.columns["index"].astype(np.int64)
-        fast = len(idx) and idx.min() >= 0 and idx.max() < n
-        if fast:
-            good = ids_arr[np.clip(idx, 0, max(n - 1, 0))] == sids.astype(str) if n else np.zeros(len(idx), bool)
-        else:
-            good = np.zeros(len(idx), bool)
-        if not good.all():
+        idx = res.index.copy()
+        good = matches(ids_pa, idx, res.sample_ids)
+        if not good.all():  # another listing: match those rows by id
             if pos is None:
-                pos = {s: i for i, s in enumerate(ids_arr.tolist())}
+                pos = {s: i for i, s in enumerate(ids)}
             bad = np.flatnonzero(~good)
-            idx = idx.copy()
-            idx[bad] = [pos.get(str(s), -1) for s in sids[bad].tolist()]
+            idx[bad] = [pos.get(str(s), -1) for s in res.sample_ids.take(pa.array(bad)).to_pylist()]
         missing = int((idx < 0).sum())
         if missing:
             out.notes.append(f"{folder}: {missing} rows name samples this dataset does not have (ignored)")
@@ -127,11 +125,12 @@ def load_results(folders: Sequence[str | Path], ids: Sequence[str], *,
             rows = rows[idx[rows] >= 0]
             name = label if label not in taken else f"{label}·{folder.name}"
             taken.add(name)
-            c = res.columns
+            c = res.numbers
             first = int(rows[0]) if len(rows) else None
-            model_name = str(c["model_name"][first]) if first is not None else label
-            ckpt = c["checkpoint"][first] if first is not None else None
-            chash = res.checkpoint_hash(label) or (str(c["checkpoint_hash"][first]) if first is not None else "")
+            model_name = str(res.string("model_name", first)) if first is not None else label
+            ckpt = res.string("checkpoint", first) if first is not None else None
+            chash = res.checkpoint_hash(label) or (str(res.string("checkpoint_hash", first))
+                                                   if first is not None else "")
             cols = ModelColumns.empty(name, n, source=str(folder))
             at = idx[rows]
             cols.has[at] = True
@@ -139,7 +138,7 @@ def load_results(folders: Sequence[str | Path], ids: Sequence[str], *,
             cols.best_iou[at] = c["best_iou"][rows]
             cols.dtheta[at] = c["delta_theta_deg"][rows]
             cols.reason = cols.reason.astype("<U16")
-            cols.reason[at] = np.asarray(c["reason"][rows], dtype=str)
+            cols.reason[at] = res.reason[rows]
             cols.top_score[at] = c["top_score"][rows]
             cols.n_gt[at] = c["n_gt"][rows]
             top1 = np.full((n, 5), np.nan)
@@ -248,11 +247,12 @@ class StoredPredictor:
         i = getattr(sample, "index", None)
         res = self.stored.results
         if isinstance(i, int) and 0 <= i < len(self.stored.row_of) and self.stored.row_of[i] >= 0 \
-                and str(res.columns["sample_id"][self.stored.row_of[i]]) == sample.id:
+                and res.sample_id(int(self.stored.row_of[i])) == sample.id:
             return i
         if self._pos is None:
             rows = np.flatnonzero(self.stored.row_of >= 0)
-            self._pos = {str(res.columns["sample_id"][self.stored.row_of[j]]): int(j) for j in rows}
+            sids = res.sample_ids.take(self.stored.row_of[rows]).to_pylist()
+            self._pos = {str(s): int(j) for s, j in zip(sids, rows, strict=True)}
         return self._pos.get(sample.id, -1)
 
     def predict(self, sample: Any, top_k: int = 5) -> Prediction:

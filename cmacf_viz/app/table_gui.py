@@ -269,6 +269,8 @@ class TablePanel:
                 self._version = self.source.version
                 self._sync_options(t)
             self.order = t.order(self.current_view(), results_only=self.results_only)
+            self._pos = np.full(len(t.table), -1, dtype=np.int64)  # row -> position in the order
+            self._pos[self.order] = np.arange(len(self.order))
             if not keep_page:
                 self.page = 0
             self._draw()
@@ -315,7 +317,9 @@ class TablePanel:
             t = self._table
             if t is not None:
                 row = t.table.row_of_id(sample_id)
-                p = None if row is None else t.table.page_of(self.order, row, self.page_size)
+                pos = getattr(self, "_pos", None)
+                p = None if row is None or pos is None or row >= len(pos) or pos[row] < 0 \
+                    else int(pos[row]) // self.page_size
                 if p is not None and p != self.page:
                     self.page = p
                     self._draw()
