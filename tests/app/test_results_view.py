@@ -143,3 +143,14 @@ def test_viewer_triages_from_results_without_inference(tmp_path: Path, frames: P
     finally:
         app.stop()
         editing.close()
+
+
+def test_serve_results_bad_folder_is_one_clear_error(tmp_path: Path, frames: Path) -> None:
+    from typer.testing import CliRunner
+
+    from cmacf_viz.cli import app
+
+    result = CliRunner().invoke(app, ["serve", "--data", str(frames), "--no-record", "--port", "0",
+                                      "--results", str(tmp_path / "nowhere")])
+    assert result.exit_code == 2
+    assert "nowhere/per_sample.parquet: no results table" in result.output
