@@ -17,7 +17,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from browser_utils import browser_page, canvas_shot, open_viewer, ready_text, save_small_png, wait_text
+from browser_utils import (
+    browser_page,
+    canvas_shot,
+    open_viewer,
+    ready_text,
+    save_small_png,
+    wait_text,
+)
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_gt_display import dense_jacquard  # noqa: E402
@@ -126,7 +133,6 @@ def test_dense_gt_modes_and_group_drag_in_chromium(served, shots_dir) -> None:
         full = page_png(page)
         x0, y0, x1, y1 = (int(round(v)) for v in box)
         save_small_png(full[max(0, y0 - 24):y1 + 2, max(0, x0 - 2):x1 + 2], shots_dir / "labels-dense-gt.png")
-        save_small_png(full, shots_dir / "labels-dense-page.png", width=1280)
 
         # The GT display dropdown in the page: the matched lines, then every line. ("all" last:
         # the split dropdown shows "all" too, so that value cannot pick this one.)
@@ -169,7 +175,7 @@ def test_dense_gt_modes_and_group_drag_in_chromium(served, shots_dir) -> None:
         assert len(editing.store.journal.records) == 1
         assert labels.read_bytes() == pristine  # overlay mode: the dataset itself is untouched
         page.wait_for_timeout(800)
-        save_small_png(page_png(page), shots_dir / "labels-group-drag.png", width=1280)
+        save_small_png(page_png(page)[max(0, y0 - 24):y1 + 2, max(0, x0 - 2):x1 + 2], shots_dir / "labels-group-drag.png")
 
         # One jaw at a time (X): the same drag moves only the selected line.
         page.keyboard.press("x")
