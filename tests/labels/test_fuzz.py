@@ -56,6 +56,14 @@ op_strategy = st.one_of(
                            "grasp": st.lists(number, min_size=0, max_size=6)}),
     st.fixed_dictionaries({"kind": st.sampled_from(["delete", "duplicate"]), "index": st.one_of(st.integers(-3, 200), number)}),
     st.fixed_dictionaries({"kind": st.just("review"), "comment": st.one_of(st.text(max_size=20), number)}),
+    # Jaw-group ops (core/jawgroups.py): index lists, shared fields, a jaw scale.
+    st.fixed_dictionaries({"kind": st.just("set_group"),
+                           "indices": st.one_of(st.lists(st.integers(-3, 130), max_size=6), number),
+                           "fields": st.dictionaries(st.sampled_from(["x", "y", "angle", "opening", "jaw"]),
+                                                     number, max_size=3),
+                           "jaw_scale": st.one_of(st.none(), number)}),
+    st.fixed_dictionaries({"kind": st.just("delete_group"),
+                           "indices": st.one_of(st.lists(st.integers(-3, 130), max_size=6), number)}),
     st.dictionaries(st.text(max_size=5), number, max_size=3),
 )
 
