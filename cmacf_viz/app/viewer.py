@@ -30,9 +30,20 @@ from typing import Any
 
 import numpy as np
 
-from cmacf_viz.app import browse, colormaps, gtdisplay, layout, render, space3d, summary, verdict_view
+from cmacf_viz.app import (
+    browse,
+    colormaps,
+    gtdisplay,
+    layout,
+    render,
+    space3d,
+    summary,
+    table_gui,
+    verdict_view,
+)
 from cmacf_viz.app import stored as stored_results
-from cmacf_viz.app import table_gui
+from cmacf_viz.app.navigator import Navigator
+from cmacf_viz.app.viser_patches import memoise_prop_hints
 from cmacf_viz.app.state import (
     HEATMAP_KINDS,
     ModelEntry,
@@ -42,7 +53,6 @@ from cmacf_viz.app.state import (
     SampleStore,
     ViewState,
 )
-from cmacf_viz.app.navigator import Navigator
 from cmacf_viz.app.textures import DisplayCache, panel_data
 from cmacf_viz.core.camera import Intrinsics
 from cmacf_viz.core.matches import GraspMatches, match_grasps
@@ -104,6 +114,7 @@ class ViewerApp:
                  watch_dir: str | Path | None = None,
                  reopen: Callable[[], DatasetBase] | None = None, top_k: int = 5,
                  notice: str = "", watch_interval: float = 0.1, results: Any = None) -> None:
+        memoise_prop_hints()  # viser handles: type hints once per class, not per node (viser_patches.py)
         self.server = server
         self.models = model_entries(predictors)
         # The samples/triage table (built lazily, shared by the tabs); ``results``: serve --results.
