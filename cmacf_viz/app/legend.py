@@ -45,7 +45,8 @@ SHOWN: dict[Colour, Colour] = {
 
 def shown(c: Colour) -> Colour:
     """The on-screen shade of a sent line colour (itself where not measured)."""
-    return SHOWN.get(tuple(int(v) for v in c), tuple(int(v) for v in c))  # type: ignore[return-value]
+    key = (int(c[0]), int(c[1]), int(c[2]))
+    return SHOWN.get(key, key)
 
 
 @dataclass(frozen=True)

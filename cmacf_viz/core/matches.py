@@ -173,17 +173,17 @@ def match_grasps(pred: npt.ArrayLike, gt: npt.ArrayLike, *, thresholds: Sequence
     P = RectSet.of(np.asarray(pred, dtype=np.float64).reshape(-1, 5) if np.size(pred) else np.zeros((0, 5)))
     G = RectSet.of(np.asarray(gt, dtype=np.float64).reshape(-1, 5) if np.size(gt) else np.zeros((0, 5)))
     k, m = len(P), len(G)
-    ii, jj = np.meshgrid(np.arange(k), np.arange(m), indexing="ij")
-    ii, jj = ii.ravel(), jj.ravel()
+    ii = np.repeat(np.arange(k), m)  # every (prediction, GT) pair, row-major
+    jj = np.tile(np.arange(m), k)
     live = P.valid[ii] & G.valid[jj]
-    iou = np.zeros(k * m)
-    angle = np.full(k * m, np.nan)
+    flat_iou = np.zeros(k * m)
+    flat_angle = np.full(k * m, np.nan)
     if live.any():
         d = P.angle[ii[live]] - G.angle[jj[live]]  # the metric's expression, for identical edges
-        angle[live] = np.abs((d + np.pi / 2) % np.pi - np.pi / 2)
-        iou[live] = pair_ious(P, G, ii[live], jj[live], mode, shape, rule)
-    iou = iou.reshape(k, m)
-    angle = angle.reshape(k, m)
+        flat_angle[live] = np.abs((d + np.pi / 2) % np.pi - np.pi / 2)
+        flat_iou[live] = pair_ious(P, G, ii[live], jj[live], mode, shape, rule)
+    iou = flat_iou.reshape(k, m)
+    angle = flat_angle.reshape(k, m)
     ok = np.nan_to_num(angle, nan=np.inf) <= angle_threshold
     passes, reasons = _verdicts(iou, ok, P.valid, G.valid, ths, "no_prediction", "no_gt")
     gt_passes, gt_reasons = _verdicts(iou.T, ok.T, G.valid, P.valid, ths, "no_gt", "no_prediction")

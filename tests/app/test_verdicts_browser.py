@@ -16,7 +16,14 @@ import os
 
 import numpy as np
 import pytest
-from browser_utils import browser_page, canvas_shot, open_viewer, ready_text, save_small_png, wait_text
+from browser_utils import (
+    browser_page,
+    canvas_shot,
+    open_viewer,
+    ready_text,
+    save_small_png,
+    wait_text,
+)
 from verdict_fixture import PRED, FixedPredictor, VerdictDataset
 
 from cmacf_viz.app import legend
@@ -135,7 +142,6 @@ def test_pass_and_fail_marks_in_chromium(served, tmp_path, shots_dir) -> None:
             assert text in body, text
         close_notifications(page)
         frame_panels(s, page, ["gt", "model/fixed", "model/ggcnn"])
-        shot = canvas_shot(page)
         save_small_png(page_png(page), tmp_path / "verdicts.png", width=1280)
         # The outlines on screen, over the plain image (a heatmap has blues and oranges of its own).
         box = panel_box(s, page, "model/fixed")

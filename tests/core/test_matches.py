@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 from cmacf_viz.core.matches import match_grasps, pair_text
-from cmacf_viz.core.metric import DEFAULT_THRESHOLDS, REASON_HELP, REASON_TEXT, evaluate_image, reason_text
+from cmacf_viz.core.metric import (
+    DEFAULT_THRESHOLDS,
+    REASON_HELP,
+    REASON_TEXT,
+    evaluate_image,
+    reason_text,
+)
 
 GT = np.array([[50, 50, 0.0, 40, 20], [100, 60, np.pi / 2, 30, 15]], float)
 
