@@ -676,10 +676,15 @@ class ClientSession:
                    cloud_plane=None if cloud is None else cloud.plane, K=K)
 
     def _prefetch(self, index: int) -> None:
-        """Queue the next sample in this tab's order behind the current one (warm next)."""
-        nxt = browse.step(self.order, index, +1) if self.order else index
-        if nxt != index:
-            self.app.worker.submit(nxt, self.view.models, front=False)
+        """Queue the neighbours in this tab's order behind the current one, the next first,
+        then the previous (so *N* and *P* both land on cached predictions and textures: the
+        draw thread prepares a prefetched sample's textures when its results arrive)."""
+        if not self.order:
+            return
+        for delta in (+1, -1):
+            nb = browse.step(self.order, index, delta)
+            if nb != index:
+                self.app.worker.submit(nb, self.view.models, front=False)
 
     def _ensure_layout(self, sample: Sample) -> None:
         key = (sample.shape, tuple(self.view.models), sample.depth is not None)
