@@ -15,7 +15,14 @@ import numpy.typing as npt
 
 from cmacf_viz.app.layout import HIGHLIGHT_COLOR, ImagePlane, rect_segments, segment_colors
 from cmacf_viz.app.render import RECT_THICKNESS_PX, Z_HIGHLIGHT, Z_RECTS, draw_rects
-from cmacf_viz.app.verdicts import FAIL_COLOR, MATCHED_GT_COLOR, PASS_COLOR, PanelVerdicts, dashed, label_anchor
+from cmacf_viz.app.verdicts import (
+    FAIL_COLOR,
+    MATCHED_GT_COLOR,
+    PASS_COLOR,
+    PanelVerdicts,
+    dashed,
+    label_anchor,
+)
 
 VERDICT_THICKNESS_PX = 3.0
 OUTLINE_PX = 6.0  # a dark rim under each verdict line keeps it readable over any heatmap colour

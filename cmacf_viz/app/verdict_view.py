@@ -13,7 +13,13 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from cmacf_viz.app import colormaps, legend, render, verdict_render
-from cmacf_viz.app.verdicts import THRESHOLD_OPTIONS, PanelVerdicts, gt_markdown, panel_verdicts, prediction_markdown
+from cmacf_viz.app.verdicts import (
+    THRESHOLD_OPTIONS,
+    PanelVerdicts,
+    gt_markdown,
+    panel_verdicts,
+    prediction_markdown,
+)
 from cmacf_viz.core.matches import Match
 
 if TYPE_CHECKING:
