@@ -120,3 +120,15 @@ def test_record_writes_one_subtree_per_instance_of_one_network(shared_data, jacq
 def test_record_refuses_bad_specs(jacquard_samples, tmp_path, spec) -> None:
     r = _run(["record", "--data", str(jacquard_samples), "--model", spec, str(tmp_path / "x.rrd")])
     assert r.exit_code != 0 and spec in r.output
+
+
+def test_serve_and_record_refuse_the_pickle_without_trust(shared_data, jacquard_samples, tmp_path) -> None:
+    """The same one-line refusal at start, before any server or recording exists."""
+    gr = shared_data / GRCONVNET
+    r = _run(["serve", "--data", str(jacquard_samples), "--no-record", "--port", "0",
+              "--model", "grconvnet3", "--model", f"grconvnet3={gr}"])
+    assert r.exit_code == 2
+    assert "pickled torch module" in r.output and "--trust-pickle" in r.output and gr.name in r.output
+    out = tmp_path / "x.rrd"
+    r = _run(["record", "--data", str(jacquard_samples), "--model", f"grconvnet3={gr}@official", str(out)])
+    assert r.exit_code != 0 and "--trust-pickle" in r.output and not out.exists()
