@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from datetime import timedelta
 
 import torch
 import torch.distributed as dist
@@ -32,8 +33,10 @@ def pick_device(device: str) -> torch.device:
     return torch.device(device)
 
 
-def init_distributed(device: str = "auto") -> DistContext:
-    """Join the process group that ``torchrun`` describes in the environment (WORLD_SIZE > 1)."""
+def init_distributed(device: str = "auto", timeout: timedelta | None = None) -> DistContext:
+    """Join the process group that ``torchrun`` describes in the environment (WORLD_SIZE > 1).
+    ``timeout`` bounds every collective (torch's default, 30 min for gloo, when None): eval
+    raises it, since a rank whose shard was already written waits at the barrier for the rest."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
     local = int(os.environ.get("LOCAL_RANK", "0"))
     dev = pick_device(device)
@@ -44,7 +47,8 @@ def init_distributed(device: str = "auto") -> DistContext:
         torch.cuda.set_device(dev)
     owns = False
     if not dist.is_initialized():
-        dist.init_process_group(backend="nccl" if dev.type == "cuda" else "gloo")
+        kw = {} if timeout is None else {"timeout": timeout}
+        dist.init_process_group(backend="nccl" if dev.type == "cuda" else "gloo", **kw)
         owns = True
     return DistContext(dist.get_rank(), dist.get_world_size(), local, dev, owns)
 

@@ -18,6 +18,7 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from datetime import timedelta
 from pathlib import Path
 from typing import Any
 
@@ -164,31 +165,73 @@ def _key_fields(job: EvalJob, unit: Unit, predictor: Any, ids_hash: str, source:
             "device": device_type, "thresholds": list(THRESHOLDS)}
 
 
+#: how long a rank may wait at the barrier for the others (a rank whose parts were all written
+#: before waits for the whole evaluation of the rest); torchrun stops the job if a rank dies
+BARRIER_TIMEOUT = timedelta(hours=48)
+
+
+def plan_units(job: EvalJob, dataset: Any) -> list[Unit]:
+    """Every (instance, fold) with its test samples and parts, the same on every rank."""
+    from cmacf_viz.pipeline.splitting import base_split
+
+    units = []
+    for inst in job.instances:
+        for k, fs in enumerate(job.fold_specs()):
+            _, test = base_split(dataset, fs)
+            if job.limit is not None:
+                test = test[:job.limit]
+            units.append(Unit(inst, k, fs, test, part_ranges(len(test), job.part_size, job.batch_size)))
+    return units
+
+
+def _run_unit(unit: Unit, pred: Any, job: EvalJob, dataset: Any, ctx: Any, stats: dict[str, int]) -> None:
+    """This rank's parts of ``unit``: skip those on disk, evaluate and write the others."""
+    from cmacf_viz.pipeline.evaluate import evaluate
+
+    tag = f"[rank {ctx.rank}/{ctx.world_size}] " if ctx.enabled else ""
+    own = mine(len(unit.ranges), ctx.rank, ctx.world_size)
+    todo = [p for p in own if not (job.resume and read_part(unit.dir, unit.key, p, unit.indices(p)) is not None)]
+    have = len(own) - len(todo)
+    stats["parts"] += len(own)
+    stats["resumed"] += have
+    what = unit.instance.label + (f" fold {unit.fold}" if len(job.fold_specs()) > 1 else "")
+    if have:
+        done = sum(len(unit.indices(p)) for p in own if p not in todo)
+        _say(f"{tag}{what}: resuming: {have} of {len(own)} parts ({done} samples) already written in "
+             f"{unit.dir}, skipped")
+    bar = None
+    if job.progress and ctx.is_main and todo:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=sum(len(unit.indices(p)) for p in todo), desc=f"eval {what}", leave=False,
+                   dynamic_ncols=True)
+    for p in todo:
+        idx = unit.indices(p)
+        res = evaluate(pred, dataset, idx, iou_mode=job.iou_mode, top_n=job.top_n, batch_size=job.batch_size)
+        write_part(unit.dir, unit.key, Part(p, idx, res.rows, res.extra.get("skipped", []),
+                                            res.extra.get("timing_s", {}), unit.meta))
+        stats["computed"] += 1
+        if bar is not None:
+            bar.update(len(idx))
+    if bar is not None:
+        bar.close()
+
+
 def run_sharded(job: EvalJob) -> dict[str, Any] | None:
     """Run this process's share of ``job``; on rank 0 merge and return the summary."""
     from cmacf_viz.data.open import open_dataset
     from cmacf_viz.labels.source import with_label_source
     from cmacf_viz.pipeline.distributed import barrier, init_distributed, shutdown
-    from cmacf_viz.pipeline.evaluate import evaluate
-    from cmacf_viz.pipeline.splitting import base_split
     from cmacf_viz.results.schema import ids_hash as hash_ids
 
-    ctx = init_distributed(job.device)
-    tag = f"[rank {ctx.rank}/{ctx.world_size}] " if ctx.enabled else ""
+    ctx = init_distributed(job.device, timeout=BARRIER_TIMEOUT)
     try:
         dataset, source = with_label_source(open_dataset(job.data, job.fmt), job.labels)
         if ctx.is_main:
             _say(source.message(job.data))
         ih = hash_ids(dataset.ids)
         lh = _labels_hash(dataset)
-        units: list[Unit] = []
-        for inst in job.instances:
-            for k, fs in enumerate(job.fold_specs()):
-                _, test = base_split(dataset, fs)
-                if job.limit is not None:
-                    test = test[:job.limit]
-                units.append(Unit(inst, k, fs, test, part_ranges(len(test), job.part_size, job.batch_size)))
-        parts_root = Path(job.out) / PARTS_DIR
+        units = plan_units(job, dataset)
         loaded: tuple[str, Any] | None = None
         stats = {"parts": 0, "resumed": 0, "computed": 0}
         for unit in units:
@@ -197,41 +240,10 @@ def run_sharded(job: EvalJob) -> dict[str, Any] | None:
                 loaded = (str(spec), load_predictor(spec, job, str(ctx.device)))  # one model at a time
             pred = loaded[1]
             unit.key = run_key(_key_fields(job, unit, pred, ih, source, lh, ctx.device.type))
-            unit.dir = parts_root / f"{safe_name(unit.instance.label)}-{unit.key}"
+            unit.dir = Path(job.out) / PARTS_DIR / f"{safe_name(unit.instance.label)}-{unit.key}"
             unit.meta = {"model": pred.name, "checkpoint": pred.checkpoint, "kind": pred.kind,
-                         "checkpoint_hash": checkpoint_hash_of(pred),
-                         "preprocessing": pred.preprocess.to_dict()}
-            todo, have = [], 0
-            for p in mine(len(unit.ranges), ctx.rank, ctx.world_size):
-                if job.resume and read_part(unit.dir, unit.key, p, unit.indices(p)) is not None:
-                    have += 1
-                else:
-                    todo.append(p)
-            stats["parts"] += have + len(todo)
-            stats["resumed"] += have
-            what = f"{unit.instance.label}" + (f" fold {unit.fold}" if len(job.fold_specs()) > 1 else "")
-            if have:
-                done = sum(len(unit.indices(p)) for p in mine(len(unit.ranges), ctx.rank, ctx.world_size)
-                           if p not in todo)
-                _say(f"{tag}{what}: resuming: {have} of {have + len(todo)} parts ({done} samples) "
-                     f"already written in {unit.dir}, skipped")
-            bar = None
-            if job.progress and ctx.is_main and todo:
-                from tqdm.auto import tqdm
-
-                bar = tqdm(total=sum(len(unit.indices(p)) for p in todo), desc=f"eval {what}",
-                           leave=False, dynamic_ncols=True)
-            for p in todo:
-                idx = unit.indices(p)
-                res = evaluate(pred, dataset, idx, iou_mode=job.iou_mode, top_n=job.top_n,
-                               batch_size=job.batch_size)
-                write_part(unit.dir, unit.key, Part(p, idx, res.rows, res.extra.get("skipped", []),
-                                                    res.extra.get("timing_s", {}), unit.meta))
-                stats["computed"] += 1
-                if bar is not None:
-                    bar.update(len(idx))
-            if bar is not None:
-                bar.close()
+                         "checkpoint_hash": checkpoint_hash_of(pred), "preprocessing": pred.preprocess.to_dict()}
+            _run_unit(unit, pred, job, dataset, ctx, stats)
         loaded = None
         barrier(ctx)
     finally:
