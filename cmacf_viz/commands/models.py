@@ -33,6 +33,14 @@ def models_command(
             f"{e['name']:<16} {e['params']:>11,} {e['input_channels']:>3} {e['modality']:<8} "
             f"{e['input_size']:>4} {e['stride']:>6} {lat:>10}  {e['description']}"
         )
+    from cmacf_viz.pipeline.catalog import shipped_entries
+
+    shipped = shipped_entries()
+    if shipped:
+        typer.echo("\ncheckpoints in model/ (each usable as --model NAME):")
+        for c in shipped:
+            what = f"{c['network']}, {c['kind']}" if c["network"] else f"unreadable: {c['error']}"
+            typer.echo(f"  {c['name']:<24} ({what})")
     if not any(e["latency_ms"] is not None for e in entries):
         typer.echo("(no latency: run bench/bench_models.py)", err=True)
 

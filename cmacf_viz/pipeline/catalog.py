@@ -47,3 +47,23 @@ def model_entries() -> list[dict[str, Any]]:
             }
         )
     return entries
+
+
+def shipped_entries() -> list[dict[str, Any]]:
+    """The checkpoints in ``model/``, each usable as ``--model NAME``: stem, the network its card
+    names, and whether the card marks it official (no weights are loaded)."""
+    from cmacf_viz.models.anyfile import card_is_official
+    from cmacf_viz.models.checkpoints import CheckpointError, ModelCard
+    from cmacf_viz.pipeline.instances import shipped_stems
+    from cmacf_viz.pipeline.zoo import model_dir
+
+    out = []
+    for stem in shipped_stems():
+        try:
+            card = ModelCard.from_json(model_dir() / f"{stem}.json")
+        except CheckpointError as e:
+            out.append({"name": stem, "network": None, "kind": None, "error": str(e)})
+            continue
+        out.append({"name": stem, "network": str(card.model),
+                    "kind": "official" if card_is_official(card) else "shipped"})
+    return out

@@ -63,3 +63,14 @@ def test_convert_writes_our_format(shared_data: Path, tmp_path: Path) -> None:
         app, ["convert", str(shared_data / GGCNN), str(tmp_path / "x"), "--model", "cmacf"]
     )
     assert res.exit_code == 1 and "not 'cmacf'" in res.stderr
+
+
+def test_models_lists_the_checkpoints_usable_as_names(shared_data: Path, tmp_path: Path, monkeypatch) -> None:
+    from cmacf_viz.models.legacy import convert
+    from cmacf_viz.pipeline.zoo import ENV_VAR
+
+    convert(shared_data / GGCNN, tmp_path / "ggcnn-cornell")
+    monkeypatch.setenv(ENV_VAR, str(tmp_path))
+    res = runner.invoke(app, ["models"])
+    assert res.exit_code == 0, res.output
+    assert any(line.split() == ["ggcnn-cornell", "(ggcnn,", "official)"] for line in res.stdout.splitlines())
