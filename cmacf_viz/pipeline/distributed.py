@@ -47,8 +47,7 @@ def init_distributed(device: str = "auto", timeout: timedelta | None = None) -> 
         torch.cuda.set_device(dev)
     owns = False
     if not dist.is_initialized():
-        kw = {} if timeout is None else {"timeout": timeout}
-        dist.init_process_group(backend="nccl" if dev.type == "cuda" else "gloo", **kw)
+        dist.init_process_group(backend="nccl" if dev.type == "cuda" else "gloo", timeout=timeout)
         owns = True
     return DistContext(dist.get_rank(), dist.get_world_size(), local, dev, owns)
 
