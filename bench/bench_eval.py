@@ -7,7 +7,8 @@ process (``--no-resume``, a new output folder): one process with all threads, on
 one thread, and ``--workers 2`` (two ranks, gloo, one thread each, exactly what
 ``torchrun --nproc-per-node 2`` runs). samples/s is over the command's whole wall time (start-up,
 model load, evaluation, merge, writing); ``merge`` is rank 0 reading and checking every part,
-``write`` the parquet/CSV/summary/plot. The rows of the 2-process run are checked to equal the
+``write`` the parquet/CSV/summary/plot; eval-only/s is over the busiest rank's evaluation time
+(its parts' load + forward + preprocess/decode/metric), i.e. without start-up and merge. The rows of the 2-process run are checked to equal the
 1-process run's. Last, merge and read at Jacquard scale (``--rows``, 55,000): the synthetic
 run's rows repeated as parts, merged as rank 0 merges, read back with ``read_results``.
 
@@ -53,7 +54,15 @@ def run_eval(data: Path, out: Path, model: str, extra: list[str], threads: int) 
         raise SystemExit(f"eval failed: {' '.join(cmd)}\n{proc.stderr[-3000:]}")
     run = json.loads((out / "eval_run.json").read_text())
     n = json.loads((out / "summary.json").read_text())["samples"]
-    return {"samples": n, "wall_s": wall, "per_s": n / wall, "merge_s": run["merge_s"], "write_s": run["write_s"]}
+    # the busiest rank's evaluation time (load + forward + the rest, summed over its parts):
+    # the run's speed without process start-up, model loading, merge and writing
+    busy = [0.0] * run["world_size"]
+    for d in run["parts_dirs"]:
+        for f in (out / d).glob("part_*.json"):
+            doc = json.loads(f.read_text())
+            busy[doc["part"] % run["world_size"]] += sum(doc["timing_s"].values())
+    return {"samples": n, "wall_s": wall, "per_s": n / wall, "eval_per_s": n / max(busy),
+            "merge_s": run["merge_s"], "write_s": run["write_s"]}
 
 
 def bench_scale(out: Path, rows_wanted: int, tmp: Path) -> dict[str, float]:
@@ -121,7 +130,8 @@ def main() -> None:
     except OSError:
         load = float("nan")
     print(f"model {args.model}; {args.cores} cores; load average {load:.1f} at start")
-    print(f"{'dataset':32s} {'run':28s} {'samples':>7s} {'wall s':>8s} {'samples/s':>10s} {'merge s':>8s} {'write s':>8s}")
+    print(f"{'dataset':32s} {'run':28s} {'samples':>7s} {'wall s':>8s} {'samples/s':>10s} "
+          f"{'eval-only/s':>11s} {'merge s':>8s} {'write s':>8s}")
     with tempfile.TemporaryDirectory(prefix="bench-eval-") as tmp:
         for name, data in sets:
             figures = {}
@@ -130,10 +140,11 @@ def main() -> None:
                 f = run_eval(data, out, args.model, [*extra, "--part-size", "16"], threads)
                 figures[run] = (f, out)
                 print(f"{name:32s} {run:28s} {f['samples']:7.0f} {f['wall_s']:8.1f} {f['per_s']:10.2f} "
-                      f"{f['merge_s']:8.3f} {f['write_s']:8.2f}", flush=True)
+                      f"{f['eval_per_s']:11.2f} {f['merge_s']:8.3f} {f['write_s']:8.2f}", flush=True)
             (one, out1), (two, out2) = figures["1 process"], figures["2 processes (--workers 2)"]
             same = (out1 / "per_sample.parquet").read_bytes() == (out2 / "per_sample.parquet").read_bytes()
-            print(f"{name:32s} 2 processes / 1 process: {two['per_s'] / one['per_s']:.2f}x samples/s; "
+            print(f"{name:32s} 2 processes / 1 process: {two['per_s'] / one['per_s']:.2f}x samples/s "
+                  f"({two['eval_per_s'] / one['eval_per_s']:.2f}x eval-only); "
                   f"2 processes / 1 process 1 thread: {two['per_s'] / figures['1 process, 1 thread'][0]['per_s']:.2f}x; "
                   f"parquet byte-identical: {'yes' if same else 'NO'}")
         big = Path(tmp) / "scale"
