@@ -58,6 +58,10 @@ def ms(t0: float) -> float:
     return (time.perf_counter() - t0) * 1e3
 
 
+def cpu_ms(c0: float) -> float:
+    return (time.process_time() - c0) * 1e3
+
+
 def bench_model(n: int, k: int, tmp: Path) -> dict[str, float]:
     from cmacf_viz.app import stored
     from cmacf_viz.app.triage_table import TriageTable
@@ -69,12 +73,13 @@ def bench_model(n: int, k: int, tmp: Path) -> dict[str, float]:
     t0 = time.perf_counter()
     rdir = write_results(tmp / f"res{k}", ids, models, object_ids=ds.object_ids(), shape=(1024, 1024))
     out = {"write_parquet_ms": ms(t0)}
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = stored.load_results([rdir], ids)
-    out["read_align_ms"] = ms(t0)
-    t0 = time.perf_counter()
-    tt = TriageTable.build(ids, res.columns, object_ids=ds.object_ids())
-    out["build_table_ms"] = ms(t0)
+    out["read_align_ms"], out["read_align_cpu_ms"] = ms(t0), cpu_ms(c0)
+    oids = ds.object_ids()
+    t0, c0 = time.perf_counter(), time.process_time()
+    tt = TriageTable.build(ids, res.columns, object_ids=oids)
+    out["build_table_ms"], out["build_table_cpu_ms"] = ms(t0), cpu_ms(c0)
     worst = triage.BUILTIN_VIEWS[0]
     t0 = time.perf_counter()
     order = tt.order(worst)
@@ -82,14 +87,15 @@ def bench_model(n: int, k: int, tmp: Path) -> dict[str, float]:
     t0 = time.perf_counter()
     tt.table.page(order, 0, 10, ["id", *[f"iou:{m}" for m in models], *[f"reason:{m}" for m in models]])
     out["page_ms"] = ms(t0)
-    times = []
+    times, cpus = [], []
     for key in ["id", "object", f"iou:{models[0]}", f"dtheta:{models[0]}", f"reason:{models[0]}", "best",
                 "disagreement"]:
         for desc in (False, True):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             tt.table.sorted_rows(key, desc)
             times.append(ms(t0))
-    out["sort_first_max_ms"] = max(times)
+            cpus.append(cpu_ms(c0))
+    out["sort_first_max_ms"], out["sort_first_max_cpu_ms"] = max(times), max(cpus)
     t0 = time.perf_counter()
     tt.table.sorted_rows(f"iou:{models[0]}", True)
     out["sort_cached_ms"] = ms(t0)
@@ -101,9 +107,10 @@ def bench_model(n: int, k: int, tmp: Path) -> dict[str, float]:
         "label suspects": triage.BUILTIN_VIEWS[2],
     }
     for name, v in filters.items():
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         tt.order(v)
         out[f"filter[{name}]_ms"] = ms(t0)
+        out[f"filter[{name}]_cpu_ms"] = cpu_ms(c0)
     t0 = time.perf_counter()
     tt.table.find("0_" + "0" * 28 + "abcd")
     tt.table.find("54321")
@@ -198,8 +205,12 @@ def main() -> None:
     for key in next(iter(runs.values()))[1]:
         print(f"| serve: {key} | " + " | ".join(f"{runs[k][1][key]:.1f}" for k in runs) + " |")
     for k, (m, _s) in runs.items():
-        worst_sort = max(m["sort_first_max_ms"], *(v for kk, v in m.items() if kk.startswith("filter[")))
-        print(f"{k} model(s): slowest sort/filter {worst_sort:.0f} ms (target ≤ 1000); python path for one view "
+        worst_sort = max(m["sort_first_max_ms"], *(v for kk, v in m.items()
+                                                    if kk.startswith("filter[") and not kk.endswith("_cpu_ms")))
+        worst_cpu = max(m["sort_first_max_cpu_ms"], *(v for kk, v in m.items()
+                                                      if kk.startswith("filter[") and kk.endswith("_cpu_ms")))
+        print(f"{k} model(s): slowest sort/filter {worst_sort:.0f} ms wall, {worst_cpu:.0f} ms CPU (target ≤ 1000); "
+              "python path for one view "
               f"{m['python_rows_table_view_ms']:.0f} ms vs numpy view {m['view_worst_first_ms']:.1f} ms "
               f"({m['python_rows_table_view_ms'] / max(m['view_worst_first_ms'], 1e-3):.0f}x)")
     for k, (_m, s) in runs.items():
