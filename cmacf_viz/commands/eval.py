@@ -87,6 +87,9 @@ def register(app: typer.Typer) -> None:
             for lab, m in summary.get("models", {}).items():
                 acc = "  ".join(f"@{k}: {v * 100:.1f}%" for k, v in m["accuracy"].items())
                 typer.echo(f"{lab} on {m['samples']} samples ({iou_mode}, top-{top_n}): {acc}")
+                why = ", ".join(f"{k} {v}" for k, v in (m.get("failure_reasons_text") or {}).items())
+                if why:  # in the viewer's and the triage's words (core.metric.REASON_TEXT)
+                    typer.echo(f"  failures @{next(iter(m['accuracy']))}: {why}")
             typer.echo(f"-> {out / 'summary.json'}, {out / 'per_sample.parquet'}, "
                        + ("per_sample.csv" if len(summary.get("models", {})) <= 1 else "models/<label>/per_sample.csv"))
 

@@ -120,7 +120,7 @@ def write_outputs(job: Any, dataset: Any, source: Any, merged: Sequence[tuple[An
             pooled_by_label[label] = pooled
         summaries[label] = summary
         models[label] = {k: summary.get(k) for k in ("model", "checkpoint", "checkpoint_hash", "samples",
-                                                     "accuracy", "failure_reasons")}
+                                                     "accuracy", "failure_reasons", "failure_reasons_text")}
         if several:
             models[label]["dir"] = str(d.relative_to(out))
     write_table(sort_table(results_table(columns), labels), out / "per_sample.parquet")

@@ -71,6 +71,10 @@ def test_eval_runs_unchanged_on_real_jacquard(jacquard_samples: Path, ckpt: Path
     assert summary["samples"] == 13 and summary["iou_mode"] == "raster" and summary["top_n"] == 1
     assert set(summary["accuracy"]) == {"0.25", "0.30", "0.35", "0.40"}
     assert summary["data"]["format"] == "jacquard"
+    # failure reasons by code and in the viewer's words (core.metric.REASON_TEXT)
+    from cmacf_viz.core.metric import REASON_TEXT
+
+    assert summary["failure_reasons_text"] == {REASON_TEXT[k]: v for k, v in summary["failure_reasons"].items()}
     lines = (out / "per_sample.csv").read_text().splitlines()
     assert len(lines) == 14 and lines[0].startswith("id,index,object_id,success@0.25")
     assert (out / "accuracy_vs_threshold.png").stat().st_size > 1000
@@ -85,6 +89,9 @@ def test_eval_kfold_object_wise_and_plot(jacquard_samples: Path, ckpt: Path, tmp
     summary = json.loads((out / "summary.json").read_text())
     assert summary["kfold"]["folds"] == 3 and set(summary["accuracy_std"]) == set(summary["accuracy"])
     assert summary["iou_mode"] == "exact" and summary["top_n"] == 2 and summary["samples"] == 13
+    if summary["failure_reasons"]:  # the console says why, in words
+        assert "failures @0.25: " in r.output
+        assert all(w in r.output for w in summary["failure_reasons_text"])
     fold_objects = []
     for k in range(3):
         rows = (out / f"fold_{k}" / "per_sample.csv").read_text().splitlines()[1:]
