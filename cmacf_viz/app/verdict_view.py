@@ -181,7 +181,7 @@ class VerdictUI:
                     panel = s.panel(key)
                     if panel is not None:
                         items.append((panel.plane, sample.grasps[match.other]))
-            text = prediction_markdown(entry_label(s.app.entry(source)), match, int(matches.gt_valid.sum()))
+            text = prediction_markdown(match, int(matches.gt_valid.sum()))
         verdict_render.draw_match_highlight(s.scene, items)
         return text
 

@@ -100,8 +100,8 @@ def dashed(segments: npt.ArrayLike, dashes: int = 4, duty: float = 0.55) -> npt.
     return np.stack([p0, p1], axis=2).reshape(-1, 2, 3).astype(np.float32)
 
 
-def prediction_markdown(model_label: str, match: Match, gt_count: int) -> str:
-    """What a click on prediction ``match.index`` of ``model_label`` shows under its pose."""
+def prediction_markdown(match: Match, gt_count: int) -> str:
+    """What a click on prediction ``match.index`` shows under its pose (which names the model)."""
     head = (f"**{verdict_word(match.passed)}** at IoU > {match.threshold:.2f} · "
             f"reason: **{reason_text(match.reason)}**")
     lines = [head, f"_{REASON_HELP.get(match.reason, '')}_"]

@@ -63,9 +63,9 @@ def test_dashes_lie_on_the_edges() -> None:
 
 def test_click_texts_use_the_reason_words() -> None:
     m = match_grasps(PRED, GT)
-    fail = prediction_markdown("fixed", m.pred(1, 0.25), 1)
+    fail = prediction_markdown(m.pred(1, 0.25), 1)
     assert "✗ fail" in fail and "IoU too low" in fail and "no GT rectangle overlaps it" in fail
-    angle = prediction_markdown("fixed", m.pred(2, 0.25), 1)
+    angle = prediction_markdown(m.pred(2, 0.25), 1)
     assert "angle off" in angle and "matched GT #1 of 1 · IoU 0.67 · Δθ 45°" in angle
     table = gt_markdown(0, {"a": m.gt(0, 0.40), "b": None}, 0.40)
     assert "| a | #3 | IoU 0.67 · Δθ 45° | ✗ angle off |" in table and "| b | … |" in table
