@@ -6,7 +6,8 @@ reused from ``--cache``). For each, the same ``cmacf-viz eval`` command line run
 process (``--no-resume``, a new output folder): one process with all threads, one process with
 one thread, and ``--workers 2`` (two ranks, gloo, one thread each, exactly what
 ``torchrun --nproc-per-node 2`` runs). samples/s is over the command's whole wall time (start-up,
-model load, evaluation, merge, writing); ``merge`` is rank 0 reading and checking every part,
+model load, evaluation, merge, writing; parts of 4 samples for the 13, the default 64 for the
+synthetic set); ``merge`` is rank 0 reading and checking every part,
 ``write`` the parquet/CSV/summary/plot; eval-only/s is over the busiest rank's evaluation time
 (its parts' load + forward + preprocess/decode/metric), i.e. without start-up and merge. The rows of the 2-process run are checked to equal the
 1-process run's. Last, merge and read at Jacquard scale (``--rows``, 55,000): the synthetic
@@ -119,10 +120,10 @@ def main() -> None:
     args = ap.parse_args()
     sets = []
     if SHARED.is_dir():
-        sets.append(("real Jacquard (13, 1024 px)", SHARED))
+        sets.append(("real Jacquard (13, 1024 px)", SHARED, 4))  # 4 parts: both ranks get work
     else:
         print(f"(skipping the real samples: {SHARED} not present)")
-    sets.append((f"synthetic ({args.scenes}, {args.size} px)", synth_set(args.cache, args.scenes, args.size)))
+    sets.append((f"synthetic ({args.scenes}, {args.size} px)", synth_set(args.cache, args.scenes, args.size), 64))
     configs = [("1 process", [], args.cores), ("1 process, 1 thread", [], 1),
                ("2 processes (--workers 2)", ["--workers", "2"], 1)]
     try:
@@ -133,11 +134,11 @@ def main() -> None:
     print(f"{'dataset':32s} {'run':28s} {'samples':>7s} {'wall s':>8s} {'samples/s':>10s} "
           f"{'eval-only/s':>11s} {'merge s':>8s} {'write s':>8s}")
     with tempfile.TemporaryDirectory(prefix="bench-eval-") as tmp:
-        for name, data in sets:
+        for name, data, part in sets:
             figures = {}
             for run, extra, threads in configs:
                 out = Path(tmp) / f"{len(figures)}-{data.name}"
-                f = run_eval(data, out, args.model, [*extra, "--part-size", "16"], threads)
+                f = run_eval(data, out, args.model, [*extra, "--part-size", str(part)], threads)
                 figures[run] = (f, out)
                 print(f"{name:32s} {run:28s} {f['samples']:7.0f} {f['wall_s']:8.1f} {f['per_s']:10.2f} "
                       f"{f['eval_per_s']:11.2f} {f['merge_s']:8.3f} {f['write_s']:8.2f}", flush=True)
