@@ -61,7 +61,7 @@ SUMMARY_TABLE = "/summary/table"
 MODELS = "/models"
 MAP_KINDS = ("quality", "angle", "width")
 #: per-sample scalars under ``/models/<name>/metrics/``; success is one per threshold
-METRIC_NAMES = ("best_iou", "angle_error_deg", "top_score")
+METRIC_NAMES = ("best_iou", "angle_error_deg", "top_score", "latency_ms")
 
 _SAFE = re.compile(r"^[A-Za-z0-9_.\-]+$")
 

@@ -239,6 +239,9 @@ class SessionRecorder:
         values = verdict_metrics(verdict, self.thresholds)
         if p is not None and len(p.scores):
             values["top_score"] = float(p.scores[0])
+        total = (p.timings_ms or {}).get("total") if p is not None else None
+        if total is not None and total > 0:  # this sample's own model time (stored results carry none)
+            values["latency_ms"] = float(total)
         for key, value in values.items():
             if np.isfinite(value):
                 self.rec.log(f"{L.model_metrics(m)}/{key}", rr.Scalars(value))

@@ -108,6 +108,8 @@ def test_record_writes_one_subtree_per_instance_of_one_network(shared_data, jacq
         assert sorted(rows_by_sample(tables[L.model_grasps(label)], "LineStrips2D:strips")) == [0, 1]
         assert sorted(rows_by_sample(tables[L.model_gt(label)], "LineStrips2D:strips")) == [0, 1]
         assert L.summary_accuracy(label, 0.25) in tables
+        latency = rows_by_sample(tables[L.model_metric(label, "latency_ms")], "Scalars:scalars")
+        assert sorted(latency) == [0, 1] and all(0 < v[0] < 60_000 for v in latency.values())
     roots = {e.split("/")[2] for e in tables if e.startswith("/models/")}
     assert roots == {"ggcnn", L.model_root(second).split("/")[2]}
     # the two instances predict differently (untrained vs the official weights)
