@@ -43,7 +43,6 @@ from cmacf_viz.app import (
 )
 from cmacf_viz.app import stored as stored_results
 from cmacf_viz.app.navigator import Navigator
-from cmacf_viz.app.viser_patches import memoise_prop_hints
 from cmacf_viz.app.state import (
     HEATMAP_KINDS,
     ModelEntry,
@@ -54,6 +53,7 @@ from cmacf_viz.app.state import (
     ViewState,
 )
 from cmacf_viz.app.textures import DisplayCache, panel_data
+from cmacf_viz.app.viser_patches import memoise_prop_hints
 from cmacf_viz.core.camera import Intrinsics
 from cmacf_viz.core.matches import GraspMatches, match_grasps
 from cmacf_viz.core.metric import ImageVerdict, evaluate_image
@@ -470,8 +470,10 @@ class ClientSession:
             self.latency_md = gui.add_markdown("")
         with gui.add_folder("Samples", expand_by_default=False):
             self.samples_md = gui.add_markdown("")
-            self.samples_table = table_gui.TablePanel(gui, app.tables, lambda row, _sid: self.show(row),
-                                                      results_only=False, title="samples")
+            self.samples_table = table_gui.TablePanel(
+                gui, app.tables, lambda row, _sid: self.show(row), results_only=False, title="samples",
+                on_order=lambda _ids: self._set_order(show=False) if self.sort_dd.value == browse.TABLE_ORDER
+                else None)
 
         self.slider.on_update(lambda _: self._from_slider())
         self.prev_btn.on_click(lambda _: self.go(-1))
@@ -549,9 +551,12 @@ class ClientSession:
             if split is not None:
                 self.view.split = split
             allowed = split_indices(self.app.store.dataset, self.view.split)
-            self.order = browse.browse_order(len(self.app.store), self.app.store.ids, allowed=allowed,
-                                             sort=self.sort_dd.value, models=self.view.models,
-                                             best_iou=self.app.best_ious())
+            if self.sort_dd.value == browse.TABLE_ORDER:  # prev/next walk the samples table as filtered
+                self.order = browse.IndexOrder(self.samples_table.order, len(self.app.store))
+            else:
+                self.order = browse.browse_order(len(self.app.store), self.app.store.ids, allowed=allowed,
+                                                 sort=self.sort_dd.value, models=self.view.models,
+                                                 best_iou=self.app.best_ious())
             if show and self.order:
                 target = self.view.index if self.view.index in self.order else self.order[0]
                 self.show(target)
@@ -1035,7 +1040,7 @@ class ClientSession:
                 traceback.print_exc()
 
 
-_SPLIT_CACHE: dict[tuple[int, int], dict[str, list[int]]] = {}
+_SPLIT_CACHE: dict[tuple[int, int], tuple[object, dict[str, list[int]], dict[str, np.ndarray]]] = {}
 
 
 def split_options(dataset: Dataset) -> list[str]:
@@ -1043,10 +1048,21 @@ def split_options(dataset: Dataset) -> list[str]:
     return ["all", *sorted(_splits(dataset))]
 
 
-def split_indices(dataset: Dataset, split: str) -> set[int] | None:
+def split_indices(dataset: Dataset, split: str) -> np.ndarray | None:
+    """The sorted indices of ``split`` (None for ``all``): one shared array per dataset, so a
+    tab that connects or changes split costs no time in proportion to the dataset size."""
     if split == "all":
         return None
-    return set(_splits(dataset).get(split, []))
+    _splits(dataset)
+    return _SPLIT_CACHE[_split_key(dataset)][2].get(split, np.zeros(0, np.int64))
+
+
+def _split_key(dataset: Dataset) -> tuple[int, int]:
+    # The label store's wrapper (LabeledDataset.base) has the objects of what it wraps: one
+    # computation for both, not a second one when the first tab installs the wrapper.
+    while (base := getattr(dataset, "base", None)) is not None and len(base) == len(dataset):
+        dataset = base
+    return (id(dataset), len(dataset))
 
 
 def _splits(dataset: Dataset) -> dict[str, list[int]]:
@@ -1054,7 +1070,11 @@ def _splits(dataset: Dataset) -> dict[str, list[int]]:
     else GR-ConvNet's image-wise 90 %), computed once per dataset object and length."""
     from cmacf_viz.data.splits import viewer_splits
 
-    key = (id(dataset), len(dataset))
+    key = _split_key(dataset)
     if key not in _SPLIT_CACHE:
-        _SPLIT_CACHE[key] = viewer_splits(dataset)
-    return _SPLIT_CACHE[key]
+        if len(_SPLIT_CACHE) >= 8:  # a few datasets at a time (tests make many); the oldest go
+            _SPLIT_CACHE.pop(next(iter(_SPLIT_CACHE)))
+        lists = viewer_splits(dataset)
+        # The dataset is kept with its entry so that its id cannot be reused by another one.
+        _SPLIT_CACHE[key] = (dataset, lists, {k: np.asarray(v, dtype=np.int64) for k, v in lists.items()})
+    return _SPLIT_CACHE[key][1]

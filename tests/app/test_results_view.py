@@ -118,6 +118,14 @@ def test_viewer_triages_from_results_without_inference(tmp_path: Path, frames: P
         st.w_sort.value = "reason ggcnn"
         st.w_desc.value = False
         assert [sid for _, sid in st._shown] == ["frame001", "frame002", "frame000"]  # iou < ok
+        # prev/next can walk the samples table as sorted and filtered.
+        s.sort_dd.value = "samples table"
+        st.w_reason.value = "iou"  # ggcnn misses frame001 and frame002; sorted by reason ggcnn
+        s.show(1)
+        s.go(+1)
+        assert s.sample.id == "frame002" and s.order == [1, 2]
+        st.w_reason.value = "(any)"
+        assert s.order == [1, 2, 0]
         # A saved view (filter + sort) comes back.
         tt = ed.triage_table
         tt.w_sort.value = "IoU ggcnn"
@@ -138,7 +146,7 @@ def test_viewer_triages_from_results_without_inference(tmp_path: Path, frames: P
         while live.calls == 0 and __import__("time").monotonic() < deadline:
             __import__("time").sleep(0.05)
         assert app.wait_idle(60)
-        p = app.prediction("frame001", "ggcnn")
+        p = app.prediction(s.sample.id, "ggcnn")
         assert live.calls >= 1 and p is not None and not stored.is_stored(p) and p.maps
     finally:
         app.stop()
