@@ -58,7 +58,11 @@ def test_two_grconvnet3_checkpoints_side_by_side(shared_data, jacquard_samples, 
             buttons = page.locator(".mantine-Notification-closeButton")  # the software-WebGL notice
             for i in range(buttons.count()):
                 buttons.nth(i).click()
-            page.wait_for_timeout(800)
+            # Scene labels are glyph-atlas text rasterised a few glyphs per frame: let frames run
+            # (mouse moves over the canvas) so the panel titles are in the screenshot.
+            for k in range(12):
+                page.mouse.move(640 + 8 * (k % 2), 650)
+                page.wait_for_timeout(250)
             save_small_png(page_screenshot(page), shots_dir / "viewer-two-checkpoints.png")
     finally:
         rc = srv.stop()
