@@ -40,7 +40,7 @@ from cmacf_viz.labels.store import Ack, LabelStore, StaleEdit, StoreLocked
 
 HANDLE_COLORS = np.array([(255, 255, 255), (255, 140, 0), (255, 140, 0), (0, 200, 255), (230, 60, 230)],
                          dtype=np.uint8)
-LINT_ALL_MAX = 2000  # samples: up to this, the triage lints every label file (see labels_info)
+LINT_ALL_MAX = 500  # samples: up to this, the triage lints every label file (see labels_info)
 HANDLE_RADIUS = 0.012  # world units (panels are 1 unit wide)
 SELECTED_COLOR = (255, 230, 0)
 Z_EDIT = -0.004

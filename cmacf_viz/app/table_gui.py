@@ -111,7 +111,9 @@ class TableSource:
             for cols in self.sources.values():
                 for c in cols:
                     by_label[c.label] = c
-        lint, flagged = self.labels_info() if self.labels_info is not None else ({}, [])
+        # Lint and flags only matter next to results (suspects, the triage): a samples table
+        # without results does not read label files when a tab connects.
+        lint, flagged = self.labels_info() if self.labels_info is not None and by_label else ({}, [])
         splits = self.splits_of() if self.splits_of is not None else None
         t = TriageTable.build(ids, list(by_label.values()), object_ids=self.object_ids_of(),
                               splits=splits, lint=lint, flagged=flagged)
