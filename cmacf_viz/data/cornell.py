@@ -29,6 +29,7 @@ from cmacf_viz.data.imageio import read_depth, read_rgb, write_depth_tiff, write
 from cmacf_viz.data.labelfile import LabelFile
 from cmacf_viz.data.pcd_ascii import pcd_to_depth, write_cornell_pcd
 from cmacf_viz.data.sample import LabelParseError, MissingFileError, Sample
+from cmacf_viz.data.walk import walk_files
 
 SCENE_RE = re.compile(r"^pcd(\d{4})(r\.png|d\.tiff|\.txt|cpos\.txt|cneg\.txt)$")
 _ROLE = {"r.png": "rgb", "d.tiff": "depth_tiff", ".txt": "pointcloud", "cpos.txt": "labels", "cneg.txt": "negatives"}
@@ -52,12 +53,12 @@ class CornellDataset(DatasetBase):
         self.inpaint = inpaint
         objects = read_object_map(object_map) if object_map is not None else {}
         scenes: dict[tuple[str, str], dict[str, Path]] = {}
-        for p in sorted(self.root.rglob("pcd*")):
-            m = SCENE_RE.match(p.name)
-            if m is None or not p.is_file():
-                continue
-            rel_dir = p.parent.relative_to(self.root).as_posix()
-            scenes.setdefault((rel_dir, m.group(1)), {})[_ROLE[m.group(2)]] = p
+        for folder, names in walk_files(self.root, is_cornell_name):  # symlinked folders too
+            rel_dir = folder.relative_to(self.root).as_posix()
+            for name in names:
+                m = SCENE_RE.match(name)
+                if m is not None:
+                    scenes.setdefault((rel_dir, m.group(1)), {})[_ROLE[m.group(2)]] = folder / name
         for (rel_dir, num), files in sorted(scenes.items()):
             folder = self.root / rel_dir
             sid = f"pcd{num}" if rel_dir == "." else f"{rel_dir}/pcd{num}"

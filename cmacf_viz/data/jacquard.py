@@ -28,6 +28,7 @@ from cmacf_viz.data.imageio import (
 )
 from cmacf_viz.data.labelfile import LabelFile
 from cmacf_viz.data.sample import CorruptImageError, MissingFileError, Sample
+from cmacf_viz.data.walk import walk_files
 
 FILE_RE = re.compile(r"^(\d+)_([^_/]+)_(RGB\.png|perfect_depth\.tiff|stereo_depth\.tiff|mask\.png|grasps\.txt)$")
 _ROLE = {"RGB.png": "rgb", "perfect_depth.tiff": "perfect_depth", "stereo_depth.tiff": "stereo_depth",
@@ -49,13 +50,15 @@ class JacquardDataset(DatasetBase):
         super().__init__(root)
         self.depth = depth
         scenes: dict[tuple[str, str, int, str], dict[str, Path]] = {}
-        for p in self.root.rglob("*_*_*"):
-            m = FILE_RE.match(p.name)
-            if m is None or not p.is_file():
-                continue
-            view, obj = int(m.group(1)), m.group(2)
-            key = (obj, p.parent.as_posix(), view, m.group(1))
-            scenes.setdefault(key, {})[_ROLE[m.group(3)]] = p
+        # One scandir per folder, symlinked folders followed (walk.py); no stat per file.
+        for folder, names in walk_files(self.root, is_jacquard_name):
+            where = folder.as_posix()
+            for name in names:
+                m = FILE_RE.match(name)
+                if m is None:
+                    continue
+                key = (m.group(2), where, int(m.group(1)), m.group(1))
+                scenes.setdefault(key, {})[_ROLE[m.group(3)]] = folder / name
         for (obj, parent, _view, view_s), files in sorted(scenes.items()):
             folder = Path(parent)
             self.records.append(Record(f"{view_s}_{obj}", files, obj,

@@ -28,6 +28,7 @@ from cmacf_viz.data.base import DatasetBase, Record, sample_labels
 from cmacf_viz.data.frames import natural_key, read_intrinsics
 from cmacf_viz.data.pcd_ascii import PcdHeader, PointCloudParseError, parse_pcd_header
 from cmacf_viz.data.sample import MissingFileError, Sample
+from cmacf_viz.data.walk import walk_files
 
 SUFFIXES = (".pcd", ".ply")
 
@@ -47,8 +48,8 @@ class PointCloudDataset(DatasetBase):
             files = [self.root] if self.root.suffix.lower() in SUFFIXES else []
             base = self.root.parent
         else:
-            files = [p for p in self.root.rglob("*") if p.suffix.lower() in SUFFIXES and p.is_file()
-                     and not p.name.startswith(".")]
+            files = [folder / name for folder, names in walk_files(self.root)  # symlinked folders too
+                     for name in names if name.lower().endswith(SUFFIXES) and not name.startswith(".")]
             base = self.root
         for p in sorted(files, key=lambda q: natural_key(q.relative_to(base).as_posix())):
             sid = p.relative_to(base).with_suffix("").as_posix()

@@ -210,15 +210,21 @@ class LabelStore:
         self._lock = threading.RLock()
         self._entries: dict[str, _Entry] = {}
         self._by_rel: dict[str, str] = {}
+        real_root = self.root.resolve()
         for i, sid in enumerate(dataset.ids):
             lp = dataset.label_path(i)
             if lp is None:
                 continue
             lp = Path(lp)
+            # Where the reader found it under root, symlinks kept: a tree whose object folders
+            # (or files) are links to other disks keeps its layout, and costs no resolve() each.
             try:
-                rel = lp.resolve().relative_to(self.root.resolve()).as_posix()
+                rel = lp.relative_to(self.root).as_posix()
             except ValueError:
-                rel = lp.name
+                try:
+                    rel = lp.resolve().relative_to(real_root).as_posix()
+                except ValueError:
+                    rel = lp.name
             per_file = getattr(dataset, "label_format", None)
             fmt = per_file(i) if callable(per_file) else label_format(dataset.format, lp)
             self._entries[sid] = _Entry(i, rel, fmt)
