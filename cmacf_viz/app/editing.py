@@ -132,9 +132,9 @@ class LabelEditing:
             app.store.replace_dataset(LabeledDataset(ds, self.store))
             if getattr(app, "tables", None) is not None:
                 app.tables.labels_info = self.labels_info
-            for i, sid in enumerate(app.store.ids):
+            for sid in app.store.cached_ids():  # only what is in memory: O(cache), not O(dataset)
                 if self.store.has_labels(sid):
-                    app.store.invalidate(i)
+                    app.store.invalidate_id(sid)
 
     def labels_info(self) -> tuple[dict[str, list[dict[str, str]]], list[str]]:
         """Lint findings and review flags for the triage table. Every label file is linted on a
@@ -456,11 +456,9 @@ class Editor:
             tables.labels_changed(ack.record.sample)
         recorder = self.editing.recorder
         if recorder is not None:
-            ids = self.session.app.store.ids
             sid = ack.record.sample
             try:
-                recorder.log_edit(describe_record(ack.record),
-                                  sample_index=ids.index(sid) if sid in ids else None)
+                recorder.log_edit(describe_record(ack.record), sample_index=self.session.app.store.index_of(sid))
             except Exception:  # the recording is a log: it must never undo an acknowledged edit
                 traceback.print_exc()
 
@@ -569,9 +567,8 @@ class Editor:
             self._notify(f"Cannot {kind}", str(exc), "yellow")
             return
         self._acked(ack)
-        ids = self.session.app.store.ids
         sid = ack.record.sample
-        index = ids.index(sid) if sid in ids else None
+        index = self.session.app.store.index_of(sid)
         if index is None:
             return
         if self.sample is not None and self.sample.id == sid:

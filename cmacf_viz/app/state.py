@@ -71,6 +71,19 @@ class SampleStore:
         self._cache: collections.OrderedDict[str, Sample] = collections.OrderedDict()
         self.errors: dict[str, str] = {}
         self.load_ms: dict[str, float] = {}
+        # ``dataset.ids`` builds a new list on each call (55,000 ids: ~1 ms); listed once per
+        # dataset object and length, and a reverse index built on the first lookup by id.
+        self._ids: tuple[tuple[int, int], list[str]] | None = None
+        self._index: tuple[object, dict[str, int]] | None = None
+
+    def _id_list(self) -> list[str]:
+        ds = self._dataset
+        key = (id(ds), len(ds))
+        cached = self._ids
+        if cached is None or cached[0] != key:
+            cached = (key, list(ds.ids))
+            self._ids = cached
+        return cached[1]
 
     @property
     def dataset(self) -> Dataset:
@@ -80,23 +93,45 @@ class SampleStore:
         """Swap in a re-opened dataset (``--watch``); cached samples stay valid by id."""
         with self._lock:
             self._dataset = dataset
+            self._ids = self._index = None
 
     @property
     def ids(self) -> list[str]:
-        return list(self._dataset.ids)
+        """The dataset's ids (one shared list: do not modify it)."""
+        return self._id_list()
+
+    def index_of(self, sample_id: str) -> int | None:
+        """The index of ``sample_id``, None if the dataset has no such sample (O(1))."""
+        ids = self._id_list()
+        key = self._ids[0] if self._ids is not None else None
+        index = self._index
+        if index is None or index[0] != key:
+            index = (key, {sid: i for i, sid in enumerate(ids)})
+            self._index = index
+        return index[1].get(sample_id)
+
+    def cached_ids(self) -> list[str]:
+        """Ids of the samples held in memory (at most ``capacity``)."""
+        with self._lock:
+            return list(self._cache)
+
+    def invalidate_id(self, sample_id: str) -> None:
+        """Forget one cached sample by id (no index needed)."""
+        with self._lock:
+            self._cache.pop(sample_id, None)
 
     def __len__(self) -> int:
         return len(self._dataset)
 
     def sample_id(self, index: int) -> str:
-        return self._dataset.ids[index]
+        return self._id_list()[index]
 
     def get(self, index: int) -> Sample:
         """The sample at ``index`` (cached); raises :class:`SampleLoadError` on any failure."""
         with self._lock:
             if not 0 <= index < len(self._dataset):
                 raise SampleLoadError(index, "?", f"index out of range 0..{len(self._dataset) - 1}")
-            sid = self._dataset.ids[index]
+            sid = self._id_list()[index]
             if sid in self._cache:
                 self._cache.move_to_end(sid)
                 return self._cache[sid]
@@ -123,12 +158,12 @@ class SampleStore:
         """Forget a cached sample (its labels changed on disk) so the next get re-reads it."""
         with self._lock:
             if 0 <= index < len(self._dataset):
-                self._cache.pop(self._dataset.ids[index], None)
+                self._cache.pop(self._id_list()[index], None)
 
     def put(self, index: int, sample: Sample) -> None:
         """Replace the cached sample (e.g. after a label edit held in memory)."""
         with self._lock:
-            self._cache[self._dataset.ids[index]] = sample
+            self._cache[self._id_list()[index]] = sample
 
 
 CacheKey = tuple[str, str, str]

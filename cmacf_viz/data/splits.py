@@ -107,8 +107,12 @@ def viewer_splits(dataset: object, fraction: float = 0.9, seed: int = 123) -> di
     """``{"train": [...], "test": [...]}`` for browsing: object-wise where the dataset knows its
     objects, image-wise otherwise (GR-ConvNet's 90 %, seed 123)."""
     n = len(dataset)  # type: ignore[arg-type]
+    listed = getattr(dataset, "object_ids", None)  # readers list them at once (no call per sample)
     get = getattr(dataset, "object_id", None)
-    oids = [get(i) for i in range(n)] if callable(get) else [None] * n
+    if callable(listed):
+        oids = list(listed())
+    else:
+        oids = [get(i) for i in range(n)] if callable(get) else [None] * n
     if any(o is not None for o in oids):
         train, test = object_split(oids, fraction, seed)
     else:
