@@ -20,16 +20,24 @@ def synth(
     families: Annotated[str | None, typer.Option("--families", help="comma-separated families (default: all; 'user' = --meshes)")] = None,
     workers: Annotated[int, typer.Option("--workers", min=1, help="worker processes")] = 1,
     quiet: Annotated[bool, typer.Option("--quiet", help="no progress bar")] = False,
+    label_rule: Annotated[str, typer.Option("--label-rule", help="default, or jacquard: jaws of a grasp share x, y, angle, "
+                                            "opening; tight clearance (docs/data.md, Synthetic data levers)")] = "default",
+    camera: Annotated[str, typer.Option("--camera", help="default, or jacquard: straight down from 1.5 m, 30.6 deg, "
+                                        "12-45 cm objects (matched to the real samples)")] = "default",
+    placement: Annotated[str, typer.Option("--placement", help="apart (1 cm gaps), or touching: clutter pushed "
+                                           "against / stacked on earlier objects")] = "apart",
 ) -> None:
     """Render tabletop scenes on the CPU (open3d raycasting) and label parallel-jaw grasps from the
     geometry; writes RGB.png, perfect_depth.tiff, stereo_depth.tiff, mask.png, grasps.txt."""
     from cmacf_viz.data.synth.generator import generate_dataset
     from cmacf_viz.data.synth.objects import MeshFolderError
+    from cmacf_viz.data.synth.recipe import Recipe
 
     fams = [f.strip() for f in families.split(",") if f.strip()] if families else None
     try:
+        recipe = Recipe(labels=label_rule, camera=camera, placement=placement)
         data = generate_dataset(out, scenes, seed, size=size, clutter=clutter, meshes=meshes, workers=workers,
-                                views=views, families=fams, progress=not quiet)
+                                views=views, families=fams, progress=not quiet, recipe=recipe)
     except (MeshFolderError, ValueError) as exc:
         raise typer.BadParameter(str(exc)) from exc
     per = data["grasps_per_view"]

@@ -21,7 +21,16 @@ import numpy as np
 
 from cmacf_viz.data.jacquard import write_jacquard_scene
 from cmacf_viz.data.synth.grasps import GripperModel, label_view
-from cmacf_viz.data.synth.objects import FAMILIES, find_meshes, place_objects
+from cmacf_viz.data.synth.clutter import place_touching
+from cmacf_viz.data.synth.objects import FAMILIES, SIZE_RANGE_M, find_meshes, place_objects
+from cmacf_viz.data.synth.recipe import (
+    JACQUARD_CLEARANCE_M,
+    JACQUARD_HFOV_DEG,
+    JACQUARD_SIZE_RANGE_M,
+    JACQUARD_TABLE_DEPTH_M,
+    Recipe,
+    make_jacquard_camera,
+)
 from cmacf_viz.data.synth.render import (
     CAMERA_HEIGHT_RANGE_M,
     HFOV_DEG,
@@ -48,6 +57,7 @@ class SynthConfig:
     families: tuple[str, ...] = tuple(FAMILIES)
     meshes: str | None = None
     clutter_min: int | None = None
+    recipe: Recipe = Recipe()  # the optional levers (recipe.py); the default is the original recipe
 
     @property
     def clutter_label(self) -> int | str:
@@ -82,20 +92,33 @@ def _scene_families(cfg: SynthConfig, index: int, rng: np.random.Generator) -> l
     return [first] + [fams[int(rng.integers(len(fams)))] for _ in range(max(n, 1) - 1)]
 
 
+def recipe_gripper(recipe: Recipe) -> GripperModel:
+    """The label parameters a recipe uses (tight clearance with the Jacquard label rule)."""
+    return GripperModel(clearance=JACQUARD_CLEARANCE_M) if recipe.labels == "jacquard" else GripperModel()
+
+
 def generate_scene(out: str | Path, cfg: SynthConfig, index: int, gripper: GripperModel | None = None) -> dict[str, object]:
     """Generate and write scene ``index``; returns its manifest entry."""
     user = find_meshes(cfg.meshes) if cfg.meshes else []
+    rec = cfg.recipe
+    gripper = gripper or recipe_gripper(rec)
+    size_range = JACQUARD_SIZE_RANGE_M if rec.camera == "jacquard" else SIZE_RANGE_M
+    camera_fn = make_jacquard_camera if rec.camera == "jacquard" else make_camera
     obj_hash = scene_hash(cfg.seed, index)
     for attempt in range(MAX_ATTEMPTS):
         rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, index, attempt]))
-        objects = place_objects(_scene_families(cfg, index, rng), rng, user)
+        fams = _scene_families(cfg, index, rng)
+        if rec.placement == "touching":
+            objects = place_touching(fams, rng, user, size_range)
+        else:
+            objects = place_objects(fams, rng, user, size_range=size_range)
         scene = RayScene(objects)
         rendered = []
         for view in range(cfg.views):
             vrng = np.random.default_rng(np.random.SeedSequence([cfg.seed, index, attempt, view + 1]))
-            camera = make_camera(vrng, cfg.size, objects)
+            camera = camera_fn(vrng, cfg.size, objects)
             rv = render_view(objects, camera, vrng, scene)
-            labels = label_view(rv, objects, scene, vrng, gripper)
+            labels = label_view(rv, objects, scene, vrng, gripper, shared_geometry=rec.labels == "jacquard")
             rendered.append((rv, labels))
         if all(len(lab.grasps) for _, lab in rendered):
             break
@@ -125,7 +148,12 @@ def _worker(args: tuple[str, SynthConfig, int]) -> dict[str, object]:
 def manifest(cfg: SynthConfig, scenes: list[dict[str, object]], gripper: GripperModel) -> dict[str, object]:
     """The ``synth.json`` content: config, camera and label models, per-scene summary."""
     counts = np.array([v["grasps"] for s in scenes for v in s["views"]])  # type: ignore[attr-defined]
-    return {
+    camera: dict[str, object] = {"hfov_deg": HFOV_DEG, "height_range_m": list(CAMERA_HEIGHT_RANGE_M),
+                                 "max_tilt_deg": MAX_TILT_DEG}
+    if cfg.recipe.camera == "jacquard":
+        camera = {"hfov_deg": round(JACQUARD_HFOV_DEG, 4), "table_depth_m": JACQUARD_TABLE_DEPTH_M, "max_tilt_deg": 0.0,
+                  "object_size_range_m": list(JACQUARD_SIZE_RANGE_M)}
+    data: dict[str, object] = {
         "generator": "cmacf_viz.data.synth",
         "version": GENERATOR_VERSION,
         "seed": cfg.seed,
@@ -138,9 +166,9 @@ def manifest(cfg: SynthConfig, scenes: list[dict[str, object]], gripper: Gripper
         "command": (f"cmacf-viz synth OUT --scenes {len(scenes)} --seed {cfg.seed} --size {cfg.size} "
                     f"--clutter {cfg.clutter_label}" + (f" --views {cfg.views}" if cfg.views > 1 else "")
                     + (f" --meshes {cfg.meshes}" if cfg.meshes else "")
-                    + (f" --families {','.join(cfg.families)}" if cfg.families != tuple(FAMILIES) and not cfg.meshes else "")),
-        "camera": {"hfov_deg": HFOV_DEG, "height_range_m": list(CAMERA_HEIGHT_RANGE_M), "max_tilt_deg": MAX_TILT_DEG,
-                   "stereo_baseline_range_m": list(STEREO_BASELINE_RANGE_M),
+                    + (f" --families {','.join(cfg.families)}" if cfg.families != tuple(FAMILIES) and not cfg.meshes else "")
+                    + (f" {cfg.recipe.cli()}" if not cfg.recipe.is_default else "")),
+        "camera": {**camera, "stereo_baseline_range_m": list(STEREO_BASELINE_RANGE_M),
                    "depth": "perfect_depth: camera z in metres; stereo_depth: -1 where invalid"},
         "gripper": gripper.to_dict(),
         "grasps_per_view": {"mean": round(float(counts.mean()), 2) if len(counts) else 0,
@@ -148,6 +176,10 @@ def manifest(cfg: SynthConfig, scenes: list[dict[str, object]], gripper: Gripper
                             "max": int(counts.max()) if len(counts) else 0},
         "scene_list": scenes,
     }
+    if not cfg.recipe.is_default:  # only then, so a default set's synth.json keeps its bytes
+        data = {**{k: v for k, v in data.items() if k != "scene_list"}, "recipe": cfg.recipe.to_dict(),
+                "scene_list": scenes}
+    return data
 
 
 def parse_clutter(clutter: int | str | tuple[int, int]) -> tuple[int, int]:
@@ -167,11 +199,13 @@ def parse_clutter(clutter: int | str | tuple[int, int]) -> tuple[int, int]:
 def generate_dataset(out: str | Path, scenes: int, seed: int, size: int = 1024, clutter: int | str | tuple[int, int] = 1,
                      meshes: str | Path | None = None, workers: int = 1, views: int = 1,
                      families: Sequence[str] | None = None, progress: bool = True,
-                     on_scene: Callable[[dict[str, object]], None] | None = None) -> dict[str, object]:
+                     on_scene: Callable[[dict[str, object]], None] | None = None,
+                     recipe: Recipe | None = None) -> dict[str, object]:
     """Write ``scenes`` Jacquard scenes under ``out`` and ``out/synth.json``; returns the manifest.
 
     ``workers > 1`` uses that many processes (spawned, so no open3d state is forked); the
-    output is identical to a single-process run.
+    output is identical to a single-process run. ``recipe`` turns on the levers of recipe.py
+    (default: none, the original recipe).
     """
     lo, hi = parse_clutter(clutter)
     if scenes < 1 or size < 32 or views < 1 or workers < 1:
@@ -179,7 +213,7 @@ def generate_dataset(out: str | Path, scenes: int, seed: int, size: int = 1024, 
     if meshes is not None:
         find_meshes(meshes)  # fail early, naming the folder
     cfg = SynthConfig(int(seed), int(size), hi, int(views), resolve_families(families, meshes),
-                      str(meshes) if meshes is not None else None, lo if lo < hi else None)
+                      str(meshes) if meshes is not None else None, lo if lo < hi else None, recipe or Recipe())
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
     jobs = [(str(root), cfg, i) for i in range(scenes)]
@@ -205,7 +239,7 @@ def generate_dataset(out: str | Path, scenes: int, seed: int, size: int = 1024, 
         bar.close()
         if pool is not None:
             pool.shutdown()
-    gm = GripperModel()
+    gm = recipe_gripper(cfg.recipe)
     data = manifest(cfg, results, gm)
     tmp = root / f".tmp-{MANIFEST}"
     tmp.write_text(json.dumps(data, indent=1) + "\n")

@@ -138,15 +138,29 @@ def _fingers_clear(scene: RayScene, centre: npt.NDArray[np.float64], d: npt.NDAr
     return (top <= z_tip[:, None] + 1e-4).all(axis=1)
 
 
+def _share_line_geometry(rows: npt.NDArray[np.float64], line_key: npt.NDArray[np.int64], jaw_m: npt.NDArray[np.float64]) -> None:
+    """In place: every row of a line (rows sorted by line, then jaw) takes the ``x, y, angle,
+    opening`` of the line's last (largest-jaw) row, and a jaw in the same px-per-metre scale."""
+    last = np.r_[np.flatnonzero(np.diff(line_key)), len(line_key) - 1]
+    owner = np.repeat(last, np.diff(np.r_[-1, last]))
+    rows[:, :4] = rows[owner, :4]
+    rows[:, 4] = rows[owner, 4] * jaw_m / jaw_m[owner]
+
+
 def label_view(view: RenderedView, objects: Sequence[SceneObject], scene: RayScene, rng: np.random.Generator,
-               gripper: GripperModel | None = None) -> GraspLabels:
-    """Sample candidates on every visible object of ``view`` and keep those passing the rules."""
+               gripper: GripperModel | None = None, shared_geometry: bool = False) -> GraspLabels:
+    """Sample candidates on every visible object of ``view`` and keep those passing the rules.
+
+    ``shared_geometry`` (the Jacquard label rule, see recipe.py): the jaw sizes that pass at one
+    centre and angle share its ``x, y, angle, opening`` (those of the largest passing jaw, whose
+    rectangle contains the smaller ones', so they pass the rules too) and their jaws are exact
+    multiples of that row's jaw, as Jacquard writes one grasp per jaw size."""
     gm = gripper or GripperModel()
     cam = view.camera
     size = cam.intrinsics.width
     stats = {"candidates": 0, "no_run": 0, "too_wide": 0, "table": 0, "contact": 0, "friction": 0,
              "opening": 0, "outside": 0, "fingers": 0, "footprint": 0, "kept": 0}
-    rows, obj_idx, tips, tops = [], [], [], []
+    rows, obj_idx, tips, tops, jaws_m = [], [], [], [], []
     R = gm.max_opening / 2
     t_prof = np.arange(-R, R + gm.profile_step / 2, gm.profile_step)
     i0 = int(np.argmin(np.abs(t_prof)))
@@ -274,17 +288,20 @@ def label_view(view: RenderedView, objects: Sequence[SceneObject], scene: RaySce
             obj_idx.append(np.full(len(keep), k))
             tips.append(z_tip[li][keep])
             tops.append(top[li][keep])
+            jaws_m.append(np.full(len(keep), jaw))
 
     if not rows:
         return GraspLabels(np.zeros((0, 5)), np.zeros(0, np.int64), np.zeros(0), np.zeros(0), stats)
     allr = np.concatenate(rows)
     objs = np.concatenate(obj_idx)
-    tip, topv = np.concatenate(tips), np.concatenate(tops)
+    tip, topv, jm = np.concatenate(tips), np.concatenate(tops), np.concatenate(jaws_m)
     # order: object, line (centre and angle), then jaw size, as Jacquard groups its rows
     jaw_rank = allr[:, 4]
     order = np.lexsort((jaw_rank, allr[:, 5], objs))
-    allr, objs, tip, topv = allr[order], objs[order], tip[order], topv[order]
+    allr, objs, tip, topv, jm = allr[order], objs[order], tip[order], topv[order], jm[order]
     line_key = objs * 10**6 + allr[:, 5].astype(np.int64)
+    if shared_geometry:
+        _share_line_geometry(allr, line_key, jm)
     if len(allr) > gm.max_grasps:
         # share the budget between the objects, then draw whole lines (all their jaw sizes)
         present = np.unique(objs)

@@ -250,9 +250,11 @@ def _rest_transform(mesh: trimesh.Trimesh, rng: np.random.Generator, family: str
     return yaw @ rest
 
 
-def make_object(family: str, rng: np.random.Generator, user_meshes: Sequence[Path] = ()) -> tuple[trimesh.Trimesh, str]:
-    """A canonical (unposed) mesh of ``family`` and its name; ``"user"`` draws from the files."""
-    size = _size(rng, *SIZE_RANGE_M)
+def make_object(family: str, rng: np.random.Generator, user_meshes: Sequence[Path] = (),
+                size_range: tuple[float, float] = SIZE_RANGE_M) -> tuple[trimesh.Trimesh, str]:
+    """A canonical (unposed) mesh of ``family`` and its name; ``"user"`` draws from the files.
+    ``size_range`` bounds the longest side (the Jacquard camera lever uses larger objects)."""
+    size = _size(rng, *size_range)
     if family == "user":
         path = user_meshes[int(rng.integers(len(user_meshes)))]
         mesh = load_user_mesh(path)
@@ -281,18 +283,22 @@ def place_objects(
     user_meshes: Sequence[Path] = (),
     gap: float = 0.01,
     tries: int = 40,
+    size_range: tuple[float, float] = SIZE_RANGE_M,
 ) -> list[SceneObject]:
     """Build, pose and place objects without overlap (footprints at least ``gap`` apart).
 
     The first object sits near the origin; later ones are placed at random within a disc that
     grows with the number of objects. An object that finds no free place after ``tries`` is
-    dropped, so a clutter request of K gives at most K objects.
+    dropped, so a clutter request of K gives at most K objects. ``size_range``: the longest
+    side's range (larger with the Jacquard camera lever, see recipe.py).
     """
     placed: list[SceneObject] = []
     taken: list[Polygon] = []
     radius = 0.04 + 0.06 * np.sqrt(max(len(families) - 1, 0))
+    if size_range != SIZE_RANGE_M:  # larger objects need a larger disc (the default stays bit-identical)
+        radius *= size_range[1] / SIZE_RANGE_M[1]
     for i, family in enumerate(families):
-        mesh, name = make_object(family, rng, user_meshes)
+        mesh, name = make_object(family, rng, user_meshes, size_range)
         posed, transform = pose_object(mesh, rng, family)
         foot = MultiPoint(posed.vertices[:, :2]).convex_hull
         for _ in range(tries):
