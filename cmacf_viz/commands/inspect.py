@@ -23,6 +23,9 @@ def inspect(
     format: Annotated[DatasetFormat | None, typer.Option("--format", "-f", help="Skip detection.")] = None,  # noqa: A002
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of a summary.")] = False,
     labels_only: Annotated[bool, typer.Option("--labels-only", help="Do not decode images (fast).")] = False,
+    workers: Annotated[int, typer.Option("--workers", "-j", min=0, help="Processes to read with (0: every core).")] = 0,
+    progress: Annotated[bool | None, typer.Option("--progress/--no-progress",
+                                                  help="Progress bar on stderr (default: when stderr is a terminal).")] = None,
 ) -> None:
     """Summarise a dataset: samples, valid and invalid GT grasps, bad samples, warnings.
 
@@ -31,7 +34,6 @@ def inspect(
     """
     from cmacf_viz.data.open import open_dataset
     from cmacf_viz.data.sample import DataError
-    from cmacf_viz.data.summary import summarize
 
     try:
         ds = open_dataset(path, format.value if format else None)
@@ -41,11 +43,26 @@ def inspect(
     if len(ds) == 0:
         print(f"error: {path}: no {ds.format} samples found", file=sys.stderr)
         raise typer.Exit(2)
-    summary = summarize(ds, images=not labels_only)
+    summary = _summarize_with_progress(ds, not labels_only, workers or None,
+                                       sys.stderr.isatty() if progress is None else progress)
     if as_json:
         print(json.dumps(summary.to_json_dict()))
         return
     _print_summary(summary)
+
+
+def _summarize_with_progress(ds: object, images: bool, workers: int | None, show: bool) -> object:
+    """:func:`~cmacf_viz.data.summary.summarize` over ``workers`` processes with a tqdm bar on
+    stderr (stdout, the ``--json`` contract, stays untouched)."""
+    from tqdm import tqdm
+
+    from cmacf_viz.data.summary import default_workers, summarize
+
+    n = workers or default_workers()
+    what = "images and labels" if images else "labels"
+    with tqdm(total=len(ds), desc=f"inspect ({what}, {n} worker{'s' if n > 1 else ''})",  # type: ignore[arg-type]
+              unit=" samples", file=sys.stderr, disable=not show, mininterval=0.5, dynamic_ncols=True) as bar:
+        return summarize(ds, images=images, workers=n, progress=bar.update)  # type: ignore[arg-type]
 
 
 def _print_summary(s: object) -> None:
