@@ -49,6 +49,8 @@ def sample_stats(depth: npt.NDArray[np.float32], mask: npt.NDArray[np.bool_], gr
     out["sqrt_area_frac"] = float(np.sqrt(mask.sum())) / side
     ys, xs = np.nonzero(mask)
     out["bbox_frac"] = (max(int(xs.max() - xs.min()), int(ys.max() - ys.min())) + 1) / side if len(xs) else np.nan
+    # how much of its bounding box the object covers: thin, sparse shapes score low
+    out["bbox_fill"] = float(mask.sum()) / ((int(np.ptp(xs)) + 1) * (int(np.ptp(ys)) + 1)) if len(xs) else np.nan
     off = np.isfinite(depth) & ~mask
     on = np.isfinite(depth) & mask
     table = float(np.median(depth[off])) if off.any() else np.nan
@@ -99,7 +101,7 @@ def dataset_stats(root: str | Path, max_samples: int | None = None) -> dict[str,
     near = np.abs(mult[:, None] - np.array(JAW_MULTIPLES)[None, :]) <= 0.15 if len(mult) else np.zeros((0, 5), bool)
     res: dict[str, Any] = {"root": str(root), "samples": len(per), "of": n,
                            "side_px": sorted({int(p["side"]) for p in per})}
-    for k in ("area_frac", "sqrt_area_frac", "bbox_frac", "table_m", "object_near_m", "object_height_m", "rows", "groups"):
+    for k in ("area_frac", "sqrt_area_frac", "bbox_frac", "bbox_fill", "table_m", "object_near_m", "object_height_m", "rows", "groups"):
         res[k] = _q([p[k] for p in per])
     for k, v in cat.items():
         res[k] = _q(v)
@@ -127,7 +129,8 @@ def _fmt(v: Any) -> str:
 
 
 ROWS = [("samples", "samples (of)"), ("side_px", "side px"), ("area_frac", "mask area / image"),
-        ("sqrt_area_frac", "sqrt(mask area) / side"), ("bbox_frac", "mask bbox / side"), ("table_m", "table depth m"),
+        ("sqrt_area_frac", "sqrt(mask area) / side"), ("bbox_frac", "mask bbox / side"),
+        ("bbox_fill", "mask area / bbox area"), ("table_m", "table depth m"),
         ("object_near_m", "nearest object depth m"), ("object_height_m", "object height m"), ("rows", "grasps / scene"),
         ("groups", "jaw groups / scene"), ("rows_per_group_hist", "rows per group (count)"),
         ("opening_frac", "opening / side"), ("opening_hist_frac", "opening / side (share)"), ("jaw_frac", "jaw / side"),
