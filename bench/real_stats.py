@@ -117,7 +117,7 @@ def _hist(values: npt.NDArray[np.float64], edges: list[float]) -> dict[str, floa
     """Share of values per bin (so sets of any size compare)."""
     counts, _ = np.histogram(values, bins=edges)
     total = max(int(counts.sum()), 1)
-    return {f"{a:g}-{b:g}": round(c / total, 3) for a, b, c in zip(edges[:-1], edges[1:], counts)}
+    return {f"{a:g}-{b:g}": round(c / total, 3) for a, b, c in zip(edges[:-1], edges[1:], counts, strict=True)}
 
 
 def _fmt(v: Any) -> str:

@@ -14,7 +14,12 @@ from typer.testing import CliRunner
 from cmacf_viz.core.jawgroups import jaw_groups
 from cmacf_viz.data.jacquard import JacquardDataset
 from cmacf_viz.data.synth.clutter import _height_under, place_touching
-from cmacf_viz.data.synth.generator import SynthConfig, _scene_families, generate_dataset, generate_scene
+from cmacf_viz.data.synth.generator import (
+    SynthConfig,
+    _scene_families,
+    generate_dataset,
+    generate_scene,
+)
 from cmacf_viz.data.synth.recipe import (
     JACQUARD_HFOV_DEG,
     JACQUARD_JAW_STEP_FRAC,
@@ -151,7 +156,7 @@ def test_touching_placement_merges_or_stacks_without_intersection() -> None:
             else:
                 touching += 1
                 assert min(feet[k].distance(f) for f in feet[:k]) <= 0.0035
-                assert all(feet[k].distance(f) > 0 for f, o in zip(feet[:k], objs[:k]) if o.mesh.bounds[0, 2] < 1e-6)
+                assert all(feet[k].distance(f) > 0 for f, o in zip(feet[:k], objs[:k], strict=True) if o.mesh.bounds[0, 2] < 1e-6)
     assert touching > 0
 
 

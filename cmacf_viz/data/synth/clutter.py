@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from shapely.affinity import translate as shp_translate
@@ -29,17 +30,18 @@ def _height_under(objects: Sequence[SceneObject], foot: Polygon, step: float = 0
         return 0.0
     import open3d as o3d
 
+    o3c: Any = o3d.core  # open3d's stubs do not accept numpy arrays
     scene = o3d.t.geometry.RaycastingScene()
     for o in objects:
-        scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(o.mesh.vertices, np.float32)),
-                            o3d.core.Tensor(np.ascontiguousarray(o.mesh.faces, np.uint32)))
+        scene.add_triangles(o3c.Tensor(np.ascontiguousarray(o.mesh.vertices, np.float32)),
+                            o3c.Tensor(np.ascontiguousarray(o.mesh.faces, np.uint32)))
     x0, y0, x1, y1 = foot.bounds
     xs, ys = np.meshgrid(np.arange(x0, x1 + step, step), np.arange(y0, y1 + step, step))
     pts = np.column_stack([xs.ravel(), ys.ravel()])
     inside = np.array([foot.contains(Point(p)) for p in pts]) if len(pts) < 4000 else np.ones(len(pts), bool)
     pts = np.vstack([pts[inside], np.asarray(foot.exterior.coords)[:, :2]])
     rays = np.column_stack([pts, np.full(len(pts), 2.0), np.zeros((len(pts), 2)), -np.ones(len(pts))])
-    t = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy()
+    t = scene.cast_rays(o3c.Tensor(rays.astype(np.float32)))["t_hit"].numpy()
     hit = np.isfinite(t)
     return float((2.0 - t[hit]).max()) if hit.any() else 0.0
 
@@ -56,7 +58,7 @@ def _touching_offset(foot: Polygon, anchor: Polygon, taken: Polygon, rng: np.ran
         gap = rng.uniform(*TOUCH_GAP_M) + 5e-4  # never exactly 0: convex hulls, not the meshes, touch
         lo, hi = 0.0, reach
 
-        def dist(t: float) -> float:
+        def dist(t: float, u: np.ndarray = u) -> float:
             p = c + t * u
             return float(shp_translate(foot, xoff=float(p[0]), yoff=float(p[1])).distance(taken))
 

@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from cmacf_viz.data.jacquard import write_jacquard_scene
-from cmacf_viz.data.synth.grasps import GripperModel, label_view
 from cmacf_viz.data.synth.clutter import place_touching
+from cmacf_viz.data.synth.grasps import GripperModel, label_view
 from cmacf_viz.data.synth.objects import FAMILIES, SIZE_RANGE_M, find_meshes, place_objects
 from cmacf_viz.data.synth.recipe import (
     JACQUARD_CLEARANCE_M,
