@@ -34,7 +34,7 @@ def load_models(specs: list[str], device: str, precision: str, threads: int | No
     runs untrained), or the shipped/untrained defaults; plus a notice (empty when every model has
     trained weights). Raises ``PredictorError`` / ``ModelSpecError`` with a clear message."""
     from cmacf_viz.models import list_models
-    from cmacf_viz.pipeline.instances import load_instances
+    from cmacf_viz.pipeline.instances import load_instances, shipped_stems
     from cmacf_viz.pipeline.predictor import Predictor
     from cmacf_viz.pipeline.zoo import model_dir, shipped_checkpoint
 
@@ -44,9 +44,12 @@ def load_models(specs: list[str], device: str, precision: str, threads: int | No
         predictors = load_instances(specs, device=device, precision=precision, threads=threads,
                                     trust_pickle=trust_pickle, untrained="fallback")
     else:
-        shipped = [n for n in registered if shipped_checkpoint(n) is not None]
+        # Every checkpoint in model/: ours, named after their networks (in registry order), then
+        # the others (the official published weights, e.g. ggcnn-cornell), labelled by file stem.
+        ours = [n for n in registered if shipped_checkpoint(n) is not None]
+        shipped = ours + [s for s in shipped_stems() if s not in ours and s not in registered]
         if shipped:
-            predictors = [Predictor.load(n, device=device, precision=precision, threads=threads) for n in shipped]
+            predictors = load_instances(shipped, device=device, precision=precision, threads=threads)
         else:
             names = [n for n in FALLBACK_MODELS if n in registered] or registered[:5]
             predictors = [Predictor.load(n, device=device, precision=precision, init="random", threads=threads)
