@@ -5,7 +5,7 @@ heuristic stops being a good answer. ``bench/real_stats.py`` on the 13 real Jacq
 measured what differs (docs/data.md, "Synthetic data levers"); each lever closes one gap:
 
 * ``labels="jacquard"``: every jaw size of a grasp position shares the position's ``x, y,
-  angle, opening`` (Jacquard writes one simulated grasp per jaw size: 84 % of its rows are in
+  angle, opening`` (Jacquard writes one simulated grasp per jaw size: 98.5 % of its rows are in
   groups of 2-5; ours shared nothing), jaws are exact multiples of the 1 cm step at that
   centre (Jacquard: 1, 2, 3, 4, 6 steps), and the jaw-to-contact clearance is as tight as our
   gripper allows (9-12 mm per side instead of 10-20 mm: the 8 mm fingers sit inside the opening,
