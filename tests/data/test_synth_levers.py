@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import hashlib
+import json
 from pathlib import Path
 
 import numpy as np
@@ -166,3 +167,16 @@ def test_touching_scene_generates_with_labels(tmp_path: Path) -> None:
     assert data["recipe"]["placement"] == "touching"
     assert all(v["grasps"] > 0 for s in data["scene_list"] for v in s["views"])
     assert all(len(s["objects"]) >= 2 for s in data["scene_list"])
+
+
+def test_cli_levers_are_recorded(tmp_path: Path) -> None:
+    from cmacf_viz.cli import app
+
+    out = tmp_path / "set"
+    res = CliRunner().invoke(app, ["synth", str(out), "--scenes", "1", "--seed", "3", "--size", "64", "--clutter", "2",
+                                   "--quiet", "--label-rule", "jacquard", "--camera", "jacquard", "--placement", "touching"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads((out / "synth.json").read_text())
+    assert doc["recipe"] == {"labels": "jacquard", "camera": "jacquard", "placement": "touching"}
+    assert doc["command"].endswith("--label-rule jacquard --camera jacquard --placement touching")
+    assert len(JacquardDataset(out)) == 1
