@@ -374,7 +374,7 @@ class TablePanel:
         self._label_rows()
 
     def _row_text(self, t: TriageTable, row: int, cells: tuple[str, ...], extra: str) -> tuple[str, str]:
-        """A row's button label (short: one line of the panel) and its hover text (everything)."""
+        """A row's button label (short: one line of the panel) and its full text (everything)."""
         cols = t.table.columns
         sid = cells[0]
         label = [f"{int(cols['index'].values[row])} · {sid}"]
@@ -428,14 +428,14 @@ class TablePanel:
 
     def _label_rows(self) -> None:
         labels = getattr(self, "_labels", [])
-        hints = getattr(self, "_hints", [])
         for k, b in enumerate(self.w_rows):
             if k < len(self._shown):
                 text = ("▶ " if self._shown[k][1] == self.current_id else "") + labels[k]
                 if b.label != text:
                     b.label = text
-                if b.hint != hints[k]:
-                    b.hint = hints[k]
+                # No ``hint`` (tooltip) on the rows: ten Mantine tooltips kept SwiftShader Chromium
+                # from settling a frame for screenshots (tests/app/test_browser.py); the open row
+                # is shown in full under the page instead, and ``self._hints`` keeps the text.
                 if not b.visible:
                     b.visible = True
             elif b.visible:

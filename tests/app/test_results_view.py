@@ -95,7 +95,8 @@ def test_viewer_triages_from_results_without_inference(tmp_path: Path, frames: P
         assert ed.queue == ["frame002", "frame001"]  # "worst first": failures, worst first
         rows = [b for b in ed.triage_table.w_rows if b.visible]
         assert len(rows) == 2 and rows[0].label.startswith("2 · frame002 · ✗✗ 0.02 0.01")
-        assert "ggcnn ✗ IoU 0.02" in rows[0].hint and "label suspect: gt-unreached" in rows[0].hint
+        hint = ed.triage_table._hints[0]
+        assert "ggcnn ✗ IoU 0.02" in hint and "label suspect: gt-unreached" in hint
         assert "2 samples in triage" in ed.triage_table.w_head.content
         ed.triage_table.w_dis.value = True  # filter: models disagree
         assert ed.queue == ["frame001"]
