@@ -20,8 +20,9 @@ def synth(
     families: Annotated[str | None, typer.Option("--families", help="comma-separated families (default: all; 'user' = --meshes)")] = None,
     workers: Annotated[int, typer.Option("--workers", min=1, help="worker processes")] = 1,
     quiet: Annotated[bool, typer.Option("--quiet", help="no progress bar")] = False,
-    label_rule: Annotated[str, typer.Option("--label-rule", help="default, or jacquard: jaws of a grasp share x, y, angle, "
-                                            "opening; tight clearance (docs/data.md, Synthetic data levers)")] = "default",
+    label_rule: Annotated[str, typer.Option("--label-rule", help="default; jacquard: jaws of a grasp share x, y, angle, "
+                                            "opening, tight clearance; jacquard-contact: also write the opening as "
+                                            "the contact width + 2 mm (docs/data.md, Synthetic data levers)")] = "default",
     camera: Annotated[str, typer.Option("--camera", help="default, or jacquard: straight down from 1.5 m, 30.6 deg, "
                                         "12-45 cm objects (matched to the real samples)")] = "default",
     placement: Annotated[str, typer.Option("--placement", help="apart (1 cm gaps), or touching: clutter pushed "

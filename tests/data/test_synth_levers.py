@@ -117,6 +117,24 @@ def test_jacquard_labels_share_geometry_across_jaws(jacquard_labels: tuple[Path,
     assert multi / rows > 0.5
 
 
+def test_contact_rule_writes_narrower_openings_for_the_same_grasps(jacquard_labels: tuple[Path, dict],
+                                                                    tmp_path: Path) -> None:
+    """``jacquard-contact`` checks the same candidates with the same gripper (same rows, centres,
+    angles, jaws) but writes the opening as contact width + 2 mm per side: narrower."""
+    out, _ = jacquard_labels
+    generate_dataset(tmp_path, scenes=2, seed=5, size=128, clutter=1, progress=False,
+                     recipe=Recipe(labels="jacquard-contact"))
+    a, b = JacquardDataset(out), JacquardDataset(tmp_path)
+    for i in range(len(a)):
+        ga, gb = a.load(i).grasps, b.load(i).grasps
+        assert ga.shape == gb.shape and len(ga) > 0
+        # same 3D centre and jaw; the projected rectangle's centre moves a little with its size
+        # under perspective (tilted camera)
+        assert np.allclose(ga[:, [0, 1, 2, 4]], gb[:, [0, 1, 2, 4]], rtol=0.01, atol=0.1)
+        assert np.all(gb[:, 3] < ga[:, 3] - 0.5)
+        assert len(jaw_groups(gb)) == len(jaw_groups(ga))
+
+
 def test_jacquard_camera_matches_the_measured_real_statistics(tmp_path: Path) -> None:
     """Straight down onto a table at 1.5 m (every off-object pixel at 1.5 m, as in the real
     samples), the field of view of recipe.py, and 1 cm at the grasp ~1.26 % of the side."""

@@ -28,6 +28,7 @@ from cmacf_viz.data.synth.recipe import (
     JACQUARD_HFOV_DEG,
     JACQUARD_SIZE_RANGE_M,
     JACQUARD_TABLE_DEPTH_M,
+    JACQUARD_WRITTEN_MARGIN_M,
     Recipe,
     make_jacquard_camera,
 )
@@ -94,7 +95,7 @@ def _scene_families(cfg: SynthConfig, index: int, rng: np.random.Generator) -> l
 
 def recipe_gripper(recipe: Recipe) -> GripperModel:
     """The label parameters a recipe uses (tight clearance with the Jacquard label rule)."""
-    return GripperModel(clearance=JACQUARD_CLEARANCE_M) if recipe.labels == "jacquard" else GripperModel()
+    return GripperModel(clearance=JACQUARD_CLEARANCE_M) if recipe.labels.startswith("jacquard") else GripperModel()
 
 
 def generate_scene(out: str | Path, cfg: SynthConfig, index: int, gripper: GripperModel | None = None) -> dict[str, object]:
@@ -118,7 +119,8 @@ def generate_scene(out: str | Path, cfg: SynthConfig, index: int, gripper: Gripp
             vrng = np.random.default_rng(np.random.SeedSequence([cfg.seed, index, attempt, view + 1]))
             camera = camera_fn(vrng, cfg.size, objects)
             rv = render_view(objects, camera, vrng, scene)
-            labels = label_view(rv, objects, scene, vrng, gripper, shared_geometry=rec.labels == "jacquard")
+            labels = label_view(rv, objects, scene, vrng, gripper, shared_geometry=rec.labels.startswith("jacquard"),
+                                written_margin=JACQUARD_WRITTEN_MARGIN_M if rec.labels == "jacquard-contact" else None)
             rendered.append((rv, labels))
         if all(len(lab.grasps) for _, lab in rendered):
             break

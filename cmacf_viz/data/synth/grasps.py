@@ -148,13 +148,18 @@ def _share_line_geometry(rows: npt.NDArray[np.float64], line_key: npt.NDArray[np
 
 
 def label_view(view: RenderedView, objects: Sequence[SceneObject], scene: RayScene, rng: np.random.Generator,
-               gripper: GripperModel | None = None, shared_geometry: bool = False) -> GraspLabels:
+               gripper: GripperModel | None = None, shared_geometry: bool = False,
+               written_margin: float | None = None) -> GraspLabels:
     """Sample candidates on every visible object of ``view`` and keep those passing the rules.
 
     ``shared_geometry`` (the Jacquard label rule, see recipe.py): the jaw sizes that pass at one
     centre and angle share its ``x, y, angle, opening`` (those of the largest passing jaw, whose
     rectangle contains the smaller ones', so they pass the rules too) and their jaws are exact
-    multiples of that row's jaw, as Jacquard writes one grasp per jaw size."""
+    multiples of that row's jaw, as Jacquard writes one grasp per jaw size.
+
+    ``written_margin`` (metres; the ``jacquard-contact`` rule): every rule is checked with the
+    gripper's real opening, but the rectangle *written* spans only the contact width plus this
+    margin per side (Jacquard's openings are ~2 jaw steps: the part's width, not the jaws' travel)."""
     gm = gripper or GripperModel()
     cam = view.camera
     size = cam.intrinsics.width
@@ -284,7 +289,14 @@ def label_view(view: RenderedView, objects: Sequence[SceneObject], scene: RaySce
                                           z_tip[li][fingers] + gm.finger_depth, step_px, gm.image_margin)
             stats["footprint"] += int((fingers & ~clear).sum())
             keep = np.flatnonzero(clear)
-            rows.append(np.column_stack([g_img[keep], li[keep]]))
+            if written_margin is not None and len(keep):
+                half_w = ((c_pos[0, sel] - c_pos[1, sel]) / 2 + written_margin)[:, None]
+                uv_w, _ = cam.project(np.stack([g_centre - dd * half_w - nn * half_j, g_centre + dd * half_w - nn * half_j,
+                                                g_centre + dd * half_w + nn * half_j, g_centre - dd * half_w + nn * half_j],
+                                               axis=1)[keep])
+                rows.append(np.column_stack([corners_to_grasps(uv_w), li[keep]]))
+            else:
+                rows.append(np.column_stack([g_img[keep], li[keep]]))
             obj_idx.append(np.full(len(keep), k))
             tips.append(z_tip[li][keep])
             tops.append(top[li][keep])

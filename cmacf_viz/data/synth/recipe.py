@@ -10,7 +10,9 @@ measured what differs (docs/data.md, "Synthetic data levers"); each lever closes
   centre (Jacquard: 1, 2, 3, 4, 6 steps), and the jaw-to-contact clearance is as tight as our
   gripper allows (9-12 mm per side instead of 10-20 mm: the 8 mm fingers sit inside the opening,
   so below ~9 mm rule 4a rejects everything). Jacquard's openings are 1.5-3 jaw steps on thin
-  parts (median 2.2), tighter than this gripper model can label.
+  parts (median 2.2), tighter than this gripper model can label; ``labels="jacquard-contact"``
+  is the same rule but *writes* the opening as the contact width + 2 mm per side (the rules
+  are still checked with the gripper's real opening), which is what Jacquard's openings look like.
 * ``camera="jacquard"``: straight down onto a table at 1.5 m (every real sample: table depth
   1.500 m), a 30.6 degree field of view so 1 cm at the object is 1.26 % of the image side (the
   measured jaw step), and objects sized 12-45 cm so they cover the measured share of the image
@@ -31,7 +33,7 @@ from cmacf_viz.core.camera import Intrinsics
 from cmacf_viz.data.synth.objects import SceneObject
 from cmacf_viz.data.synth.render import Camera
 
-LABEL_RULES = ("default", "jacquard")
+LABEL_RULES = ("default", "jacquard", "jacquard-contact")
 CAMERAS = ("default", "jacquard")
 PLACEMENTS = ("apart", "touching")
 
@@ -45,6 +47,8 @@ JACQUARD_HFOV_DEG = float(np.rad2deg(2 * np.arctan(0.5 / (JACQUARD_JAW_STEP_FRAC
 JACQUARD_SIZE_RANGE_M = (0.12, 0.45)
 #: jaw-to-contact clearance per side with Jacquard-like labels (tightest that rule 4a allows)
 JACQUARD_CLEARANCE_M = (0.009, 0.012)
+#: ``jacquard-contact``: the written opening is the contact width plus this much per side
+JACQUARD_WRITTEN_MARGIN_M = 0.002
 #: share of touching clutter objects that rest on top of an earlier object instead of beside it
 STACK_PROBABILITY = 0.3
 TOUCH_GAP_M = (0.0, 0.003)
@@ -100,4 +104,4 @@ def make_jacquard_camera(rng: np.random.Generator, size: int, objects: Sequence[
 
 
 __all__ = ["CAMERAS", "JACQUARD_CLEARANCE_M", "JACQUARD_HFOV_DEG", "JACQUARD_SIZE_RANGE_M", "JACQUARD_TABLE_DEPTH_M",
-           "LABEL_RULES", "PLACEMENTS", "Recipe", "make_jacquard_camera"]
+           "JACQUARD_WRITTEN_MARGIN_M", "LABEL_RULES", "PLACEMENTS", "Recipe", "make_jacquard_camera"]
