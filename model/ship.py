@@ -51,9 +51,15 @@ from cmacf_viz.pipeline.baseline import DepthCentreBaseline  # noqa: E402
 from cmacf_viz.pipeline.evaluate import EvalResult, evaluate  # noqa: E402
 from cmacf_viz.pipeline.predictor import Predictor  # noqa: E402
 
-MODELS = ("cmacf", "grconvnet3", "ggcnn", "se-resunet", "tf-grasp")
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from official import OFFICIAL, convert_official  # noqa: E402
+
+TRAINED = ("cmacf", "grconvnet3", "ggcnn", "se-resunet", "tf-grasp")
+MODELS = (*TRAINED, *OFFICIAL)
 LABELS = {"cmacf": "CMACF-Net", "grconvnet3": "GR-ConvNet3", "ggcnn": "GG-CNN", "se-resunet": "SE-ResUNet",
-          "tf-grasp": "TF-Grasp", "depth-centre": "depth-centre baseline"}
+          "tf-grasp": "TF-Grasp", "grconvnet3-cornell": "GR-ConvNet3 (official, Cornell)",
+          "ggcnn-cornell": "GG-CNN (official, Cornell)", "ggcnn2-cornell": "GG-CNN2 (official, Cornell)",
+          "depth-centre": "depth-centre baseline"}
 SIZE_LIMIT = 10_000_000  # bytes: the issue's 10 MB per checkpoint
 EVAL_BATCH = 8
 EVAL_THREADS = 1
@@ -379,8 +385,16 @@ def ship_from_model_dir(name: str, args: argparse.Namespace) -> ShipSource | Non
     return ShipSource(card, status_from_card(card), storage, params, keep)
 
 
+def ship_official(name: str, args: argparse.Namespace) -> ShipSource:
+    """Convert an official published checkpoint (once) and ship it as it is: fp32, no training."""
+    card = convert_official(name, SHARED_DATA / "checkpoints", args.model_dir)
+    model, card = load_checkpoint(args.model_dir / name)
+    status = RunStatus(finished=True)
+    return ShipSource(card, status, "fp32", sum(p.numel() for p in model.parameters()), {})
+
+
 def ship_model(name: str, args: argparse.Namespace, sets: dict[str, EvalSet | None]) -> Shipped | None:
-    source = ship_from_run(name, args)
+    source = ship_official(name, args) if name in OFFICIAL else ship_from_run(name, args)
     if source is None:
         source = ship_from_model_dir(name, args)
         if source is None:
@@ -398,8 +412,9 @@ def ship_model(name: str, args: argparse.Namespace, sets: dict[str, EvalSet | No
     if file_bytes > SIZE_LIMIT:
         raise RuntimeError(f"{weights}: {file_bytes} bytes > {SIZE_LIMIT}")
     weights_sha = sha256(weights)
-    predictor = Predictor.load(name, out_stem)  # the stored weights, as a user gets them
-    sets = {**sets, "synthetic-test": test_split(new_card)}
+    predictor = Predictor.load(new_card.model, out_stem)  # the stored weights, as a user gets them
+    if name not in OFFICIAL:  # an official model has no split of ours: it gets CMACF-Net's test split
+        sets = {**sets, "synthetic-test": test_split(new_card)}
     results: dict[str, EvalResult] = {}
     evaluations: dict[str, Any] = {}
     for key in SETS:
@@ -453,7 +468,7 @@ def measure_latency(shipped: list[Shipped], threads: int, rounds: int) -> dict[s
 
     torch.set_num_threads(threads)
     sample = JacquardDataset(demo_path()).load(0)
-    preds = {(s.name, prec): Predictor.load(s.name, s.stem, precision=prec, threads=threads)
+    preds = {(s.name, prec): Predictor.load(s.card.model, s.stem, precision=prec, threads=threads)
              for s in shipped for prec in ("fp32", "bf16")}
     base = DepthCentreBaseline()
     times: dict[tuple[str, str], list[float]] = {k: [] for k in preds}
@@ -503,6 +518,11 @@ def docs_section(shipped: list[Shipped], missing: list[str], base: dict[str, Eva
               "|---|---:|---|---|---:|---|---:|---:|"]
     for s in shipped:
         td = s.card.training_data
+        if s.name in OFFICIAL:
+            lines.append(f"| {s.name} | {s.params:,} | {s.card.input_size}² {s.card.modality} | {s.storage} | "
+                         f"{s.file_bytes / 1e6:.2f} MB | official weights, Cornell (not trained by us) | "
+                         f"{ms.get(f'{s.name}/fp32', float('nan')):.0f} | {ms.get(f'{s.name}/bf16', float('nan')):.0f} |")
+            continue
         train = (f"{td['epochs_completed_at_ship']} of {td['epochs_planned']} planned ep (best {td['best_epoch']}), "
                  f"{td['time_s'] / 3600:.1f} h"
                  + (" (stopped early)" if td.get("stopped_early") else "")
@@ -647,6 +667,10 @@ def write_readme(shipped: list[Shipped], missing: list[str], base: dict[str, Eva
         ev = s.card.metrics["evaluations"]
         a = [ev.get(k, {}).get("accuracy") for k in SETS]
         td = s.card.training_data
+        if s.name in OFFICIAL:
+            lines.append(f"| `{s.name}.safetensors` | {LABELS[s.name]} | {s.storage} | {s.file_bytes / 1e6:.2f} MB | "
+                         "as published, see NOTICE | " + " | ".join(pct(x["0.25"]) if x else "–" for x in a) + " |")
+            continue
         state = (f"{'stopped early' if td.get('stopped_early') else 'complete'}: {td['epochs_completed_at_ship']} "
                  f"of {td['epochs_planned']} planned epochs, best epoch {td['best_epoch']}" if s.status.finished else
                  f"**partial**: best after epoch {td['epochs_at_checkpoint']} of {td['epochs_planned']}")
@@ -681,6 +705,9 @@ def main(argv: list[str] | None = None) -> int:
     CODE_SHA = code_sha()
     t0 = time.perf_counter()
     sets: dict[str, EvalSet | None] = {"demo": demo_set(), "jacquard-samples": jacquard_set()}
+    # The official models and the baseline are judged on CMACF-Net's held-out synthetic split.
+    cmacf_card = args.model_dir / "cmacf.json"
+    sets["synthetic-test"] = test_split(ModelCard.from_json(cmacf_card)) if cmacf_card.is_file() else None
     shipped: list[Shipped] = []
     missing: list[str] = []
     for name in names:
@@ -689,8 +716,7 @@ def main(argv: list[str] | None = None) -> int:
     if not shipped:
         print("nothing to ship yet", flush=True)
         return 1
-    base_sets = {**sets, "synthetic-test": test_split(shipped[0].card)}
-    base = ship_baseline(args, base_sets)
+    base = ship_baseline(args, sets)
     lat_path = args.cache / "latency.json"
     if args.skip_latency and lat_path.is_file():
         lat = json.loads(lat_path.read_text())

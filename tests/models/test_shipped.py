@@ -116,3 +116,58 @@ def test_demo_set_reads_without_warnings() -> None:
             assert sample.warnings == [], (sample.id, sample.warnings)
             assert sample.format == "jacquard" and len(sample.valid_grasps) > 0
             assert sample.n_invalid == 0 and "mask" in sample.meta
+
+
+OFFICIAL = {"grconvnet3-cornell": "grconvnet3", "ggcnn-cornell": "ggcnn", "ggcnn2-cornell": "ggcnn2"}
+
+
+@pytest.mark.parametrize("name", OFFICIAL)
+def test_official_card_states_provenance_and_preprocessing(name: str) -> None:
+    """The official weights ship with where they came from, their licence and the upstream
+    preprocessing rule (the same share of the frame as a Cornell crop, inpainted depth)."""
+    stem = shipped_stem(name)
+    model, card = load_checkpoint(stem)
+    assert card.model == OFFICIAL[name] and card.extra["official"] is True
+    for key in ("repository", "upstream_file", "file_sha256", "trained_on", "paper", "copyright"):
+        assert card.extra[key], key
+    assert card.extra["licence"] == "BSD-3-Clause"
+    notice = (model_dir() / "NOTICE").read_text()
+    assert card.extra["copyright"] in notice and card.extra["repository"] in notice
+    pre = card.preprocessing
+    assert pre["policy"] == "center-crop" and pre["depth_fill"] == "inpaint"
+    assert pre["crop_fraction"] == round(card.input_size / 480, 4)
+    for key in ("synthetic-test", "demo", "jacquard-samples"):
+        assert key in card.metrics["evaluations"]
+
+
+@pytest.mark.parametrize("name", ["ggcnn-cornell", "ggcnn2-cornell"])
+def test_official_weights_are_the_published_ones(name: str, shared_data: Path) -> None:
+    """Conversion changes the container only: every tensor equals the published state dict's."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "model"))
+    from official import OFFICIAL as SOURCES
+
+    model, card = load_checkpoint(shipped_stem(name))
+    src = shared_data / "checkpoints" / SOURCES[name].file
+    published = torch.load(src, map_location="cpu", weights_only=True)
+    ours = model.state_dict()
+    assert set(published) <= set(ours)
+    for k, v in published.items():
+        assert torch.equal(ours[k], v), k
+
+
+@pytest.mark.parametrize("name", OFFICIAL)
+def test_official_reproduces_card_real_accuracy(name: str, jacquard_samples: Path, one_thread: None) -> None:
+    from cmacf_viz.data.jacquard import JacquardDataset
+    from cmacf_viz.pipeline.evaluate import evaluate
+    from cmacf_viz.pipeline.predictor import Predictor
+
+    predictor = Predictor.load(OFFICIAL[name], shipped_stem(name))
+    ev = predictor.card.metrics["evaluations"]["jacquard-samples"]
+    res = evaluate(predictor, JacquardDataset(jacquard_samples), iou_mode=ev["iou_mode"], top_n=ev["top_n"],
+                   batch_size=ev["batch_size"])
+    assert res.samples == ev["samples"] == 13
+    got = res.accuracy_dict()
+    for k in ACCURACY_KEYS:
+        assert abs(got[k] - ev["accuracy"][k]) <= 0.01, (name, k, got[k], ev["accuracy"][k])
