@@ -12,6 +12,7 @@ works too).
 from __future__ import annotations
 
 import re
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +36,27 @@ _ROLE = {"RGB.png": "rgb", "perfect_depth.tiff": "perfect_depth", "stereo_depth.
          "mask.png": "mask", "grasps.txt": "labels"}
 
 
+class FolderFiles(Mapping[str, Path]):
+    """A scene's files by role, all in one folder: names kept, each Path made on access."""
+
+    __slots__ = ("folder", "names")
+
+    def __init__(self, folder: Path, names: dict[str, str]) -> None:
+        self.folder, self.names = folder, names
+
+    def __getitem__(self, role: str) -> Path:
+        return self.folder / self.names[role]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.names)
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def __repr__(self) -> str:
+        return f"FolderFiles({str(self.folder)!r}, {self.names!r})"
+
+
 def is_jacquard_name(name: str) -> bool:
     return FILE_RE.match(name) is not None
 
@@ -49,8 +71,9 @@ class JacquardDataset(DatasetBase):
             raise ValueError(f"depth must be 'perfect' or 'stereo', not {depth!r}")
         super().__init__(root)
         self.depth = depth
-        scenes: dict[tuple[str, str, int, str], dict[str, Path]] = {}
-        # One scandir per folder, symlinked folders followed (walk.py); no stat per file.
+        scenes: dict[tuple[str, str, int, str], FolderFiles] = {}
+        # One scandir per folder, symlinked folders followed (walk.py); no stat per file, and a
+        # file's Path made only when asked for (275,000 Paths took ~2 s at 55,000 scenes).
         for folder, names in walk_files(self.root, is_jacquard_name):
             where = folder.as_posix()
             for name in names:
@@ -58,11 +81,13 @@ class JacquardDataset(DatasetBase):
                 if m is None:
                     continue
                 key = (m.group(2), where, int(m.group(1)), m.group(1))
-                scenes.setdefault(key, {})[_ROLE[m.group(3)]] = folder / name
-        for (obj, parent, _view, view_s), files in sorted(scenes.items()):
-            folder = Path(parent)
-            self.records.append(Record(f"{view_s}_{obj}", files, obj,
-                                       files.get("labels", folder / f"{view_s}_{obj}_grasps.txt"), "jacquard"))
+                files = scenes.get(key)
+                if files is None:
+                    files = scenes[key] = FolderFiles(folder, {})
+                files.names[_ROLE[m.group(3)]] = name
+        for (obj, _parent, _view, view_s), files in sorted(scenes.items()):
+            self.records.append(Record(f"{view_s}_{obj}", files, obj,  # type: ignore[arg-type]
+                                       files.folder / f"{view_s}_{obj}_grasps.txt", "jacquard"))
 
     def _load(self, record: Record) -> Sample:
         files = record.files

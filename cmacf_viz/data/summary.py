@@ -63,12 +63,24 @@ _LINE = rf"(?:{_FIELD};){{4}}{_FIELD}"
 _CLEAN_JACQUARD = re.compile(rf"(?:(?:{_LINE})?[ \t\r]*\n)*(?:{_LINE})?[ \t\r]*")
 
 
+# The common case without any conversion: plain decimals (no exponent, at most 30 digits each
+# side: always finite) and an opening and jaw with a non-zero digit and no minus sign (> 0).
+_DEC = rb"(?:\d{1,30}(?:\.\d{0,30})?|\.\d{1,30})"
+_POS = rb"\+?(?=[0-9.]*[1-9])" + _DEC
+_W = rb"[ \t\r]*"
+_PLAIN_LINE = (_W + rb"[+-]?" + _DEC + _W + b";") * 3 + (_W + _POS + _W + b";") + _W + _POS + _W
+_PLAIN_JACQUARD = re.compile(rb"(?:(?:" + _PLAIN_LINE + rb")?[ \t\r]*\n)*(?:" + _PLAIN_LINE + rb")?[ \t\r]*")
+
+
 def clean_jacquard_count(data: bytes) -> int | None:
     """The number of grasps of a Jacquard ``grasps.txt`` (its bytes) when every non-blank line
     is 5 finite numbers ``x;y;theta;opening;jaw`` with positive opening and jaw, i.e. when
     :class:`~cmacf_viz.data.labelfile.LabelFile` would give exactly that many valid grasps and
     no warning; None for anything else (the caller then parses it losslessly). One regular
     expression and one numpy conversion per file, ~20x faster than the lossless parse."""
+    if _PLAIN_JACQUARD.fullmatch(data) is not None:
+        rows = data.count(b";") // 4  # each non-blank line has exactly four
+        return rows or None  # an empty file: LabelFile's error
     text = data.decode("latin-1")  # any other byte than the expression's fails it below
     if _CLEAN_JACQUARD.fullmatch(text) is None:
         return None

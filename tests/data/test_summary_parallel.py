@@ -83,7 +83,8 @@ def test_fast_path_on_the_real_files(jacquard_samples: Path) -> None:
 
 
 _number = st.one_of(st.floats(-1e4, 1e4, allow_nan=False).map(lambda v: f"{v:.5g}"),
-                    st.sampled_from(["0", "-0", "1e", "1e999", "nan", ".", "1.5e-3", "+2", "", "1 2", "x"]))
+                    st.sampled_from(["0", "-0", "1e", "1e999", "nan", ".", "1.5e-3", "+2", "", "1 2", "x",
+                                    "+.5", "0.000", "12.", "007.50", "-.25", "9" * 40]))
 _sep = st.sampled_from([";", " ;", "; ", ";;", ",", "\t;"])
 _line = st.builds(lambda f, s, pad: pad + s.join(f) + pad, st.lists(_number, min_size=3, max_size=6), _sep,
                   st.sampled_from(["", " ", "\t", "\r", "\x0c"]))
