@@ -13,6 +13,7 @@ well-formed, valid lines only needs its lines counted; anything else goes throug
 
 from __future__ import annotations
 
+import gc
 import os
 import re
 from collections.abc import Callable, Sequence
@@ -190,8 +191,16 @@ def iter_reports(ds: DatasetBase, images: bool = True, workers: int | None = Non
     # per-task overhead (a few ms) stays far below the work (~0.1 ms/label file, ~50 ms/image).
     chunk = max(1, min(2000 if not images else 64, n // (workers * 16) or 1))
     results: list[list[SampleReport] | None] = [None] * ((n + chunk - 1) // chunk)
-    with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(ds,)) as pool:
+    # Forked workers share the dataset's pages until something writes to them; the cyclic GC
+    # walking 55,000 inherited records would copy them all into each worker. Frozen objects
+    # are skipped by it (what the gc docs advise before a fork).
+    gc.freeze()  # until the workers are forked (on the first submit)
+    try:
+        pool = ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(ds,))
         futures = [pool.submit(_report_chunk, lo, min(n, lo + chunk), images) for lo in range(0, n, chunk)]
+    finally:
+        gc.unfreeze()
+    with pool:
         for fut in as_completed(futures):
             lo, reports = fut.result()
             results[lo // chunk] = reports
