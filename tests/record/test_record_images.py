@@ -72,7 +72,10 @@ def test_layout_names():
     assert L.model_success("cmacf", 0.3) == "/models/cmacf/metrics/success/0.30"
     assert L.summary_accuracy("tf-grasp", 0.25) == "/summary/accuracy/tf-grasp/0.25"
     assert L.model_map("se-resunet", "angle") == "/models/se-resunet/angle"
-    with pytest.raises(ValueError):
-        L.model_root("a b")
+    # any other label is escaped as one path part (two labels never share a path) ...
+    assert L.model_root("a b") == "/models/a\\ b"
+    for bad in (" a", "a/b"):  # ... but edge spaces and slashes are never valid in a label
+        with pytest.raises(ValueError):
+            L.model_root(bad)
     with pytest.raises(ValueError):
         L.model_metric("cmacf", "nope")
