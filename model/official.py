@@ -78,6 +78,7 @@ OFFICIAL: dict[str, OfficialSource] = {
 
 
 def sha256(path: Path) -> str:
+    """Hex sha256 of a file's bytes (model/ship.py uses it too)."""
     h = hashlib.sha256()
     with open(path, "rb") as fh:
         for chunk in iter(lambda: fh.read(1 << 20), b""):

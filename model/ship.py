@@ -52,7 +52,7 @@ from cmacf_viz.pipeline.evaluate import EvalResult, evaluate  # noqa: E402
 from cmacf_viz.pipeline.predictor import Predictor  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from official import OFFICIAL, convert_official  # noqa: E402
+from official import OFFICIAL, convert_official, sha256  # noqa: E402
 
 TRAINED = ("cmacf", "grconvnet3", "ggcnn", "se-resunet", "tf-grasp")
 MODELS = (*TRAINED, *OFFICIAL)
@@ -71,14 +71,6 @@ CODE_SHA = ""  # set in main()
 
 
 # -- small helpers ------------------------------------------------------------------------------
-def sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def code_sha() -> str:
     """Hash of the code a prediction and its verdict depend on: a cached evaluation is reused
     only while this is unchanged (e.g. the Predictor started folding BatchNorm)."""
