@@ -4,8 +4,6 @@ evaluation, recording) sees the corrected labels rather than the files on disk."
 from __future__ import annotations
 
 from dataclasses import replace
-from pathlib import Path
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -14,42 +12,24 @@ from cmacf_viz.core.grasp import as_grasp_array
 from cmacf_viz.core.maps import encode_maps
 from cmacf_viz.data.labelfile import BAD_LINE_MARK, bad_line_warning
 from cmacf_viz.data.sample import Dataset, Sample
+from cmacf_viz.data.wrapped import WrappedDataset
 from cmacf_viz.labels.store import LabelStore
 
 
-class LabeledDataset:
+class LabeledDataset(WrappedDataset):
     """Wraps ``dataset``; ``load(i)`` returns the sample with ``grasps`` from ``store``."""
 
+    OWN = ("base", "store")
+
     def __init__(self, dataset: Dataset, store: LabelStore) -> None:
-        self.base = dataset
+        super().__init__(dataset)
         self.store = store
-        self.format = dataset.format
-        self.root = dataset.root
-
-    @property
-    def ids(self) -> list[str]:
-        return self.base.ids
-
-    def __len__(self) -> int:
-        return len(self.base)
 
     def load(self, index: int) -> Sample:
         sample = self.base.load(index)
         if not self.store.has_labels(sample.id):
             return sample
         return with_store_labels(sample, self.store)
-
-    def object_id(self, index: int) -> str | None:
-        return self.base.object_id(index)
-
-    def label_path(self, index: int) -> Path | None:
-        return self.base.label_path(index)
-
-    def __getattr__(self, name: str) -> Any:
-        # Reader-specific extras (splits, intrinsics, …) stay reachable through the wrapper.
-        if name in ("base", "store") or name.startswith("__"):
-            raise AttributeError(name)
-        return getattr(self.base, name)
 
 
 def with_store_labels(sample: Sample, store: LabelStore) -> Sample:

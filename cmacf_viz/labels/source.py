@@ -23,6 +23,7 @@ import numpy as np
 import numpy.typing as npt
 
 from cmacf_viz.data.sample import DataError, Dataset, Sample
+from cmacf_viz.data.wrapped import WrappedDataset
 from cmacf_viz.labels.journal import read_records
 from cmacf_viz.labels.state import SampleState
 from cmacf_viz.labels.store import JOURNAL_NAME, STATE_DIR, default_overlay_dir
@@ -85,22 +86,15 @@ def edited_grasps(journal: Path) -> dict[str, npt.NDArray[np.float64]]:
     return out
 
 
-class OverlayDataset:
+class OverlayDataset(WrappedDataset):
     """``dataset`` with the GT of edited samples replaced by the journal's state."""
 
+    OWN = ("base", "grasps_by_id", "label_source")
+
     def __init__(self, dataset: Dataset, grasps: dict[str, npt.NDArray[np.float64]], source: LabelSource) -> None:
-        self.base = dataset
+        super().__init__(dataset)
         self.grasps_by_id = grasps
         self.label_source = source
-        self.format = dataset.format
-        self.root = dataset.root
-
-    @property
-    def ids(self) -> list[str]:
-        return self.base.ids
-
-    def __len__(self) -> int:
-        return len(self.base)
 
     def load(self, index: int) -> Sample:
         sample = self.base.load(index)
@@ -108,17 +102,6 @@ class OverlayDataset:
         if g is None:
             return sample
         return replace(sample, grasps=np.array(g, dtype=np.float64), meta={**sample.meta, "labels": "overlay"})
-
-    def object_id(self, index: int) -> str | None:
-        return self.base.object_id(index)
-
-    def label_path(self, index: int) -> Path | None:
-        return self.base.label_path(index)
-
-    def __getattr__(self, name: str) -> Any:
-        if name in ("base", "grasps_by_id", "label_source") or name.startswith("__"):
-            raise AttributeError(name)
-        return getattr(self.base, name)
 
 
 def with_label_source(dataset: Dataset, labels: str | Path | None = None) -> tuple[Any, LabelSource]:
