@@ -33,7 +33,7 @@ def linked_tree(root: Path, source: dict[str, Path], scenes: int, per_folder: in
         folder = root / h
         folder.mkdir(parents=True, exist_ok=True)
         view = k % per_folder
-        for role, target in source.items():
+        for target in source.values():
             suffix = target.name.split("_", 2)[2]
             os.symlink(target, folder / f"{view}_{h}_{suffix}")
     return root
@@ -102,11 +102,17 @@ def dataset_calls(monkeypatch: pytest.MonkeyPatch) -> collections.Counter:
         return ids.fget(self)
 
     monkeypatch.setattr(DatasetBase, "ids", property(listed))
+    def counting(name: str):
+        original = getattr(DatasetBase, name)
+
+        @functools.wraps(original)
+        def counted(self, *a, **kw):
+            calls[len(self), name] += 1
+            return original(self, *a, **kw)
+        return counted
+
     for name in ("object_id", "label_path", "label_format", "files", "load", "load_labels"):
-        def counted(self, *a, _f=getattr(DatasetBase, name), _n=name, **kw):
-            calls[len(self), _n] += 1
-            return _f(self, *a, **kw)
-        monkeypatch.setattr(DatasetBase, name, functools.wraps(getattr(DatasetBase, name))(counted))
+        monkeypatch.setattr(DatasetBase, name, counting(name))
     return calls
 
 
