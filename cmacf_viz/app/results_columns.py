@@ -10,7 +10,6 @@ file), so there is one definition of the format.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,7 +19,8 @@ import numpy.typing as npt
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from cmacf_viz.results import GRASP_FIELDS, PER_SAMPLE, SUMMARY, ResultsError, read_table
+from cmacf_viz.results import GRASP_FIELDS
+from cmacf_viz.results.reader import flat_top_k, open_table, read_summary
 
 
 def _codes(col: pa.ChunkedArray) -> tuple[list[str | None], npt.NDArray[np.int64]]:
@@ -81,12 +81,7 @@ class ResultsColumns:
 def read_columns(path: str | Path) -> ResultsColumns:
     """A results folder (or its ``per_sample.parquet``) for the viewer; ``ResultsError`` names
     the file when it is missing or not in the schema."""
-    path = Path(path)
-    folder = path.parent if path.suffix == ".parquet" else path
-    table_path = path if path.suffix == ".parquet" else path / PER_SAMPLE
-    if not table_path.is_file():
-        raise ResultsError(f"{table_path}: no results table (run `cmacf-viz eval --out {folder}`)")
-    table = read_table(table_path)
+    folder, table = open_table(path)
     labels, code = _codes(table.column("model_label"))
     reasons, rcode = _codes(table.column("reason"))
     reason = np.asarray(["" if r is None else r for r in reasons], dtype=str)[rcode] if len(rcode) \
@@ -95,19 +90,8 @@ def read_columns(path: str | Path) -> ResultsColumns:
                for n in ("best_iou", "delta_theta_deg", "pass@0.25", "top_score", "n_gt")}
     numbers["pass@0.25"] = numbers["pass@0.25"].astype(bool)
     strings = {n: table.column(n).combine_chunks() for n in ("model_name", "checkpoint", "checkpoint_hash")}
-    tk = table.column("top_k").combine_chunks()
-    offsets = tk.offsets.to_numpy().astype(np.int64)
-    offsets -= offsets[0]
-    fields = tk.flatten().flatten()
-    top_k = {f: a.to_numpy(zero_copy_only=False).astype(np.float32, copy=False)
-             for f, a in zip(GRASP_FIELDS, fields, strict=True)}
-    summary: dict[str, Any] = {}
-    sp = folder / SUMMARY
-    if sp.is_file():
-        try:
-            summary = json.loads(sp.read_text())
-        except json.JSONDecodeError as e:
-            raise ResultsError(f"{sp}: line {e.lineno}: {e.msg}") from None
+    offsets, top_k = flat_top_k(table)
+    summary = read_summary(folder)
     return ResultsColumns(folder, summary, table.column("sample_id").combine_chunks(),
                           table.column("index").combine_chunks().to_numpy(zero_copy_only=False).astype(np.int64),
                           labels, code, reason, numbers, strings, offsets, top_k)

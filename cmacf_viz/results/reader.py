@@ -79,26 +79,41 @@ def read_table(path: str | Path) -> pa.Table:
     return table.cast(SCHEMA)
 
 
-def read_results(path: str | Path) -> Results:
-    """A results folder (or its ``per_sample.parquet``) -> :class:`Results`."""
+def open_table(path: str | Path) -> tuple[Path, pa.Table]:
+    """A results folder (or its ``per_sample.parquet``) -> (the folder, its table in the schema)."""
     path = Path(path)
     folder = path.parent if path.suffix == ".parquet" else path
     table_path = path if path.suffix == ".parquet" else path / PER_SAMPLE
     if not table_path.is_file():
         raise ResultsError(f"{table_path}: no results table (run `cmacf-viz eval --out {folder}`)")
-    table = read_table(table_path)
-    columns = {n: _column(table.column(n)) for n in SCHEMA.names if n != "top_k"}
+    return folder, read_table(table_path)
+
+
+def flat_top_k(table: pa.Table) -> tuple[npt.NDArray[np.int64], dict[str, npt.NDArray[np.float32]]]:
+    """The ``top_k`` list column flattened: (offsets, ``rows + 1``, from 0; ``{field: float32 array}``)."""
     tk = table.column("top_k").combine_chunks()
     offsets = tk.offsets.to_numpy().astype(np.int64)
     offsets -= offsets[0]  # a sliced list array's offsets need not start at 0
     fields = tk.flatten().flatten()  # struct fields, respecting any slice offset
     top_k = {f: a.to_numpy(zero_copy_only=False).astype(np.float32, copy=False)
              for f, a in zip(GRASP_FIELDS, fields, strict=True)}
-    summary: dict[str, Any] = {}
+    return offsets, top_k
+
+
+def read_summary(folder: Path) -> dict[str, Any]:
+    """``summary.json`` of a results folder ({} when absent; a clear error naming the file and line)."""
     sp = folder / SUMMARY
-    if sp.is_file():
-        try:
-            summary = json.loads(sp.read_text())
-        except json.JSONDecodeError as e:
-            raise ResultsError(f"{sp}: line {e.lineno}: {e.msg}") from None
-    return Results(folder, columns, offsets, top_k, summary)
+    if not sp.is_file():
+        return {}
+    try:
+        return json.loads(sp.read_text())
+    except json.JSONDecodeError as e:
+        raise ResultsError(f"{sp}: line {e.lineno}: {e.msg}") from None
+
+
+def read_results(path: str | Path) -> Results:
+    """A results folder (or its ``per_sample.parquet``) -> :class:`Results`."""
+    folder, table = open_table(path)
+    columns = {n: _column(table.column(n)) for n in SCHEMA.names if n != "top_k"}
+    offsets, top_k = flat_top_k(table)
+    return Results(folder, columns, offsets, top_k, read_summary(folder))
