@@ -15,8 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from cmacf_viz.core.prediction import Prediction
-from cmacf_viz.data.sample import DataError
 from cmacf_viz.pipeline.evaluate import THRESHOLDS, EvalResult, SampleRow, evaluate_predictions
+from cmacf_viz.record.loop import load_or_skip, record_bar
 from cmacf_viz.record.session import SessionRecorder
 
 SPLITS = ("all", "train", "test")
@@ -85,20 +85,13 @@ def record_batch(dataset: Any, predictors: Sequence[Any], out: str | Path, *,
     rows: dict[str, list[SampleRow]] = {n: [] for n in names}
     skipped: list[dict[str, Any]] = []
     t_load = t_inf = t_eval = t_log = 0.0
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=len(idx), desc="record", unit="sample", dynamic_ncols=True)
+    bar = record_bar(len(idx), progress)
     t_start = time.perf_counter()
     try:
         for i in idx:
             t0 = time.perf_counter()
-            try:
-                sample = dataset.load(i)
-            except DataError as e:
-                skipped.append({"index": i, "error": str(e)})
-                rec.log_text(f"sample {i} skipped: {e}")
+            sample = load_or_skip(dataset, i, rec, skipped)
+            if sample is None:
                 t_load += time.perf_counter() - t0
                 if bar is not None:
                     bar.update(1)

@@ -21,6 +21,7 @@ import numpy as np
 
 from cmacf_viz.core.prediction import Prediction
 from cmacf_viz.data.sample import DataError
+from cmacf_viz.record.loop import load_or_skip, record_bar
 from cmacf_viz.results import PASS_COLUMNS, PASS_THRESHOLDS, Results, read_results
 from cmacf_viz.results.schema import ids_hash
 
@@ -95,19 +96,12 @@ def record_from_results(dataset: Any, results: Sequence[Results], out: str | Pat
     for w in warnings:
         rec.log_text(w)
     skipped: list[dict[str, Any]] = []
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=len(idx), desc="record", unit="sample", dynamic_ncols=True)
+    bar = record_bar(len(idx), progress)
     t0 = time.perf_counter()
     try:
         for i in idx:
-            try:
-                sample = dataset.load(i)
-            except DataError as e:
-                skipped.append({"index": i, "error": str(e)})
-                rec.log_text(f"sample {i} skipped: {e}")
+            sample = load_or_skip(dataset, i, rec, skipped)
+            if sample is None:
                 continue
             preds: dict[str, Prediction] = {}
             verdicts: dict[str, StoredVerdict] = {}
