@@ -117,12 +117,37 @@ def draw_rects(scene, name: str, grasps: npt.ArrayLike, plane: ImagePlane,
                thickness: float = RECT_THICKNESS_PX, z: float = Z_RECTS):
     """All rectangles of one kind as one line-segment node (removed when there are none);
     returns the handle or None."""
-    segs = rect_segments(grasps, plane, plane.centre[2] + z)
+    return draw_segments(scene, name, rect_segments(grasps, plane, plane.centre[2] + z), color,
+                         thickness, visible=visible)
+
+
+def draw_segments(scene, name: str, segs: npt.NDArray[np.float32], color: tuple[int, int, int],
+                  thickness: float, *, visible: bool = True):
+    """``segs`` ``(n, 2, 3)`` as one line-segment node of one colour, ``thickness`` screen pixels
+    (removed when there are none); returns the handle or None."""
     if len(segs) == 0:
         scene.remove_by_name(name)
         return None
     return scene.add_line_segments(name, segs, segment_colors(len(segs), color), thickness=thickness,
                                    thickness_units="screen", visible=visible)
+
+
+def put_label(scene, handles: dict, name: str, text: str, position, anchor: str, visible: bool) -> None:
+    """Label ``name`` updated in place when ``handles`` has it, else added (and kept in
+    ``handles``): a re-added label is a remount in the browser."""
+    h = handles.get(name)
+    if h is None:
+        handles[name] = scene.add_label(name, text, position=position, anchor=anchor, font_screen_scale=0.7,
+                                        visible=visible)
+    else:
+        h.text, h.position, h.visible = text, position, visible
+
+
+def hide_unused(handles: dict, used: set) -> None:
+    """Hide (not remove) the labels of ``handles`` this redraw did not put."""
+    for name, h in handles.items():
+        if name not in used and h.visible:
+            h.visible = False
 
 
 def draw_score_labels(scene, prefix: str, prediction: Prediction, plane: ImagePlane, k: int,
@@ -148,16 +173,9 @@ def draw_score_labels(scene, prefix: str, prediction: Prediction, plane: ImagePl
         text = f"{i + 1}: {prediction.scores[i]:.2f}"
         if marks is not None and i < len(marks) and marks[i]:
             text = f"{marks[i]} {text}"
-        h = handles.get(name)
-        if h is None:
-            handles[name] = scene.add_label(name, text, position=p, anchor="bottom-left", font_screen_scale=0.7,
-                                            visible=visible)
-        else:
-            h.text, h.position, h.visible = text, p, visible
+        put_label(scene, handles, name, text, p, "bottom-left", visible)
         used.add(name)
-    for name, h in handles.items():
-        if name not in used and h.visible:
-            h.visible = False
+    hide_unused(handles, used)
     return handles
 
 

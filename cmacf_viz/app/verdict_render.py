@@ -13,8 +13,16 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 
-from cmacf_viz.app.layout import HIGHLIGHT_COLOR, ImagePlane, rect_segments, segment_colors
-from cmacf_viz.app.render import RECT_THICKNESS_PX, Z_HIGHLIGHT, Z_RECTS, draw_rects
+from cmacf_viz.app.layout import HIGHLIGHT_COLOR, ImagePlane, rect_segments
+from cmacf_viz.app.render import (
+    RECT_THICKNESS_PX,
+    Z_HIGHLIGHT,
+    Z_RECTS,
+    draw_rects,
+    draw_segments,
+    hide_unused,
+    put_label,
+)
 from cmacf_viz.app.verdicts import (
     FAIL_COLOR,
     MATCHED_GT_COLOR,
@@ -37,14 +45,6 @@ def node_names(prefix: str, max_labels: int) -> list[str]:
             *(f"{prefix}/match/{i}" for i in range(max_labels))]
 
 
-def _lines(scene, name: str, segs: npt.NDArray[np.float32], color, thickness: float, visible: bool = True):
-    if len(segs) == 0:
-        scene.remove_by_name(name)
-        return None
-    return scene.add_line_segments(name, segs, segment_colors(len(segs), color), thickness=thickness,
-                                   thickness_units="screen", visible=visible)
-
-
 def draw_predictions(scene, prefix: str, grasps: npt.ArrayLike, pv: PanelVerdicts, plane: ImagePlane) -> None:
     """The drawn predictions: passes solid in the pass colour, fails dashed in the fail colour,
     both over a dark rim of the same pattern (the dashes stay dashes)."""
@@ -54,9 +54,9 @@ def draw_predictions(scene, prefix: str, grasps: npt.ArrayLike, pv: PanelVerdict
     rim = np.concatenate([solid, dash]) if len(solid) + len(dash) else np.zeros((0, 2, 3), np.float32)
     rim = rim.copy()
     rim[..., 2] = plane.centre[2] + Z_OUTLINE
-    _lines(scene, f"{prefix}/outline", rim, OUTLINE_COLOR, OUTLINE_PX)
-    _lines(scene, f"{prefix}/pass", solid, PASS_COLOR, VERDICT_THICKNESS_PX)
-    _lines(scene, f"{prefix}/fail", dash, FAIL_COLOR, VERDICT_THICKNESS_PX)
+    draw_segments(scene, f"{prefix}/outline", rim, OUTLINE_COLOR, OUTLINE_PX)
+    draw_segments(scene, f"{prefix}/pass", solid, PASS_COLOR, VERDICT_THICKNESS_PX)
+    draw_segments(scene, f"{prefix}/fail", dash, FAIL_COLOR, VERDICT_THICKNESS_PX)
 
 
 def draw_matched_gt(scene, prefix: str, gt: npt.ArrayLike, pv: PanelVerdicts | None, plane: ImagePlane,
@@ -72,16 +72,9 @@ def draw_matched_gt(scene, prefix: str, gt: npt.ArrayLike, pv: PanelVerdicts | N
     for n, (row, text) in enumerate(labels):
         name = f"{prefix}/match/{n}"
         pos = plane.pixel_to_world(label_anchor(g[row]), plane.centre[2] + Z_RECTS)
-        h = handles.get(name)
-        if h is None:
-            handles[name] = scene.add_label(name, text, position=pos, anchor="top-center", font_screen_scale=0.7,
-                                            visible=visible)
-        else:
-            h.text, h.position, h.visible = text, pos, visible
+        put_label(scene, handles, name, text, pos, "top-center", visible)
         used.add(name)
-    for name, h in handles.items():
-        if name not in used and h.visible:
-            h.visible = False
+    hide_unused(handles, used)
     return handles
 
 
@@ -90,5 +83,5 @@ def draw_match_highlight(scene, items: Sequence[tuple[ImagePlane, npt.ArrayLike]
     segs = [dashed(rect_segments(np.asarray(g, dtype=np.float64).reshape(1, 5), plane,
                                  plane.centre[2] + Z_HIGHLIGHT), dashes=6) for plane, g in items]
     segs = [s for s in segs if len(s)]
-    _lines(scene, MATCH_NAME, np.concatenate(segs) if segs else np.zeros((0, 2, 3), np.float32),
-           HIGHLIGHT_COLOR, 4.0)
+    draw_segments(scene, MATCH_NAME, np.concatenate(segs) if segs else np.zeros((0, 2, 3), np.float32),
+                  HIGHLIGHT_COLOR, 4.0)
