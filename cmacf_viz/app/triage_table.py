@@ -67,6 +67,16 @@ def columns_from_rows(rows: Iterable[triage.EvalRow], ids: Sequence[str], source
     return list(out.values())
 
 
+def _max_over(models: Sequence[ModelColumns], values: Sequence[npt.NDArray[np.float64]],
+              n: int) -> npt.NDArray[np.float64]:
+    """Per sample, the largest of ``values`` (one array per model) over the models that have a
+    result: a non-finite value counts as -1, a sample no model has is -inf (-1 with no models)."""
+    if not models:
+        return np.full(n, -1.0)
+    v = [np.where(m.has, np.where(np.isfinite(x), x, -1.0), -np.inf) for m, x in zip(models, values, strict=True)]
+    return np.max(np.stack(v, 1), axis=1, initial=-np.inf)
+
+
 def _view_of(sid: str, obj: str) -> str:
     """The view part of an id that contains its object id (Jacquard ``<view>_<hash>``)."""
     if obj and obj in sid:
@@ -129,10 +139,8 @@ class TriageTable:
         ang = [np.where(m.has, np.where(np.isfinite(m.dtheta), m.dtheta, 90.0), np.inf) for m in models]
         min_ang = np.min(np.stack(ang, 1), axis=1, initial=np.inf) if k else np.full(n, 90.0)
         min_ang = np.where(np.isfinite(min_ang), min_ang, 90.0)
-        amax = [np.where(m.has, np.where(np.isfinite(m.dtheta), m.dtheta, -1.0), -np.inf) for m in models]
-        max_ang = np.max(np.stack(amax, 1), axis=1, initial=-np.inf) if k else np.full(n, -1.0)
-        smax = [np.where(m.has, np.where(np.isfinite(m.top_score), m.top_score, -1.0), -np.inf) for m in models]
-        max_score = np.max(np.stack(smax, 1), axis=1, initial=-np.inf) if k else np.full(n, -1.0)
+        max_ang = _max_over(models, [m.dtheta for m in models], n)
+        max_score = _max_over(models, [m.top_score for m in models], n)
         worst_iou = np.nanmin(np.where(has, iou, np.inf), axis=1, initial=np.inf) if k else np.zeros(n)
         spread = np.where(n_with > 0, best - np.where(np.isfinite(worst_iou), worst_iou, 0.0), 0.0)
         dis = np.where(n_with >= 2, 2 * np.minimum(frac, 1 - frac) + 0.1 * spread, 0.0)
