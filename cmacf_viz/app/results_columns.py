@@ -19,8 +19,13 @@ import numpy.typing as npt
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from cmacf_viz.results import GRASP_FIELDS
-from cmacf_viz.results.reader import flat_top_k, open_table, read_summary
+from cmacf_viz.results.reader import (
+    flat_top_k,
+    open_table,
+    read_summary,
+    row_grasps,
+    summary_checkpoint_hash,
+)
 
 
 def _codes(col: pa.ChunkedArray) -> tuple[list[str | None], npt.NDArray[np.int64]]:
@@ -70,12 +75,10 @@ class ResultsColumns:
 
     def grasps(self, row: int) -> npt.NDArray[np.float32]:
         """Row ``row``'s stored top-k as (k, 6): x, y, angle, width, length, quality."""
-        a, b = int(self.top_k_offsets[row]), int(self.top_k_offsets[row + 1])
-        return np.stack([self.top_k[f][a:b] for f in GRASP_FIELDS], axis=1)
+        return row_grasps(self.top_k_offsets, self.top_k, row)
 
     def checkpoint_hash(self, label: str) -> str | None:
-        m = self.summary.get("models", {}).get(label)
-        return m.get("checkpoint_hash") if isinstance(m, dict) else None
+        return summary_checkpoint_hash(self.summary, label)
 
 
 def read_columns(path: str | Path) -> ResultsColumns:

@@ -50,12 +50,23 @@ class Results:
 
     def grasps(self, row: int) -> npt.NDArray[np.float32]:
         """Row ``row``'s stored top-k as ``(k, 6)``: x, y, angle, width, length, quality."""
-        a, b = int(self.top_k_offsets[row]), int(self.top_k_offsets[row + 1])
-        return np.stack([self.top_k[f][a:b] for f in GRASP_FIELDS], axis=1)
+        return row_grasps(self.top_k_offsets, self.top_k, row)
 
     def checkpoint_hash(self, label: str) -> str | None:
-        m = self.summary.get("models", {}).get(label)
-        return m.get("checkpoint_hash") if isinstance(m, dict) else None
+        return summary_checkpoint_hash(self.summary, label)
+
+
+def row_grasps(offsets: npt.NDArray[np.int64], top_k: dict[str, npt.NDArray[np.float32]],
+               row: int) -> npt.NDArray[np.float32]:
+    """Row ``row`` of a flattened ``top_k`` (see :func:`flat_top_k`) as ``(k, 6)``."""
+    a, b = int(offsets[row]), int(offsets[row + 1])
+    return np.stack([top_k[f][a:b] for f in GRASP_FIELDS], axis=1)
+
+
+def summary_checkpoint_hash(summary: dict[str, Any], label: str) -> str | None:
+    """The checkpoint hash ``summary.json`` gives model instance ``label`` (None when absent)."""
+    m = summary.get("models", {}).get(label)
+    return m.get("checkpoint_hash") if isinstance(m, dict) else None
 
 
 def _column(col: pa.ChunkedArray) -> npt.NDArray[Any]:
