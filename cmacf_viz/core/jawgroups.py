@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-#: Decimals of ``(x, y, angle in degrees, opening)`` a format prints (see data/labelfile.py).
+#: Decimals of ``(x, y, angle in degrees, opening)`` a format prints (see data/labelwrite.py).
 PRECISION: dict[str, tuple[int, int, int, int]] = {
     "jacquard": (5, 5, 4, 4),
     "frames": (3, 3, 4, 3),

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from cmacf_viz.data.labelfile import _FRAMES_MAGIC, guess_label_format
+from cmacf_viz.data.labelparse import _FRAMES_MAGIC, guess_label_format
 
 SKIP_DIRS = {".cmacf-labels", ".git", "__pycache__"}
 
