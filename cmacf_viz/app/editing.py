@@ -14,81 +14,33 @@ from __future__ import annotations
 import math
 import sys
 import threading
-import time
-import traceback
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from cmacf_viz.app import layout, render
+from cmacf_viz.app import layout
 from cmacf_viz.app.badlines import BadLinePanel
-from cmacf_viz.app.table_gui import TablePanel
+from cmacf_viz.app.edit_handles import HANDLE_RADIUS, HandleMixin
+from cmacf_viz.app.edit_keys import HOTKEYS, HotkeyMixin, cheat_sheet
+from cmacf_viz.app.edit_ops import EditOpsMixin
+from cmacf_viz.app.edit_triage import TriageMixin
 from cmacf_viz.app.triage_eval import DatasetEvaluation, Progress
-from cmacf_viz.app.triage_table import columns_from_rows
 from cmacf_viz.core.jawgroups import JawGroups, jaw_groups
-from cmacf_viz.data.sample import DataError, Dataset, Sample
+from cmacf_viz.data.sample import Dataset, Sample
 from cmacf_viz.labels import handles as hg
 from cmacf_viz.labels import triage
-from cmacf_viz.labels.diff import describe_record
-from cmacf_viz.labels.history import History, NothingToUndo, UndoConflict
+from cmacf_viz.labels.history import History
 from cmacf_viz.labels.journal import JournalError
 from cmacf_viz.labels.lint import lint_grasps
-from cmacf_viz.labels.overlay import LabeledDataset, target_preview, with_store_labels
-from cmacf_viz.labels.state import EditRejected
-from cmacf_viz.labels.store import Ack, LabelStore, StaleEdit, StoreLocked
+from cmacf_viz.labels.overlay import LabeledDataset
+from cmacf_viz.labels.store import LabelStore, StoreLocked
 
-HANDLE_COLORS = np.array([(255, 255, 255), (255, 140, 0), (255, 140, 0), (0, 200, 255), (230, 60, 230)],
-                         dtype=np.uint8)
+# One job a module: keys (edit_keys), handles and drawing (edit_handles), edits (edit_ops), the
+# triage folder (edit_triage); the names other code imports from here stay importable.
+__all__ = ["HANDLE_RADIUS", "HOTKEYS", "LINT_ALL_MAX", "Editor", "LabelEditing", "make_editor_factory"]
+
 LINT_ALL_MAX = 500  # samples: up to this, the triage lints every label file (see labels_info)
-HANDLE_RADIUS = 0.012  # world units (panels are 1 unit wide)
-SELECTED_COLOR = (255, 230, 0)
-Z_EDIT = -0.004
-Z_TARGET = -0.0015
-
-HOTKEYS: tuple[tuple[str, str, str | None, str], ...] = (
-    # (action, key, modifier, description) -- W/A/S/D/Q/E and the arrows move viser's camera.
-    ("select_next", "space", None, "select the next GT rectangle"),
-    ("select_prev", "space", "shift", "select the previous GT rectangle"),
-    ("left", "J", None, "nudge left 1 px"),
-    ("right", "L", None, "nudge right 1 px"),
-    ("up", "I", None, "nudge up 1 px"),
-    ("down", "K", None, "nudge down 1 px"),
-    ("left10", "J", "shift", "nudge left 10 px"),
-    ("right10", "L", "shift", "nudge right 10 px"),
-    ("up10", "I", "shift", "nudge up 10 px"),
-    ("down10", "K", "shift", "nudge down 10 px"),
-    ("ccw", "U", None, "rotate 1° counter-clockwise"),
-    ("cw", "O", None, "rotate 1° clockwise"),
-    ("ccw15", "U", "shift", "rotate 15° counter-clockwise"),
-    ("cw15", "O", "shift", "rotate 15° clockwise"),
-    ("accept", "enter", None, "mark sample reviewed and go to the next"),
-    ("delete", "delete", None, "delete the selected rectangle"),
-    ("delete", "backspace", None, "delete the selected rectangle"),
-    ("flag", "F", None, "flag / unflag the sample"),
-    ("duplicate", "C", None, "duplicate the selected rectangle"),
-    ("add", "G", None, "add a rectangle: click both jaw ends"),
-    ("accept_pred", "Y", None, "accept the selected prediction as GT"),
-    ("undo", "Z", "cmd/ctrl", "undo"),
-    ("redo", "Z", "cmd/ctrl+shift", "redo"),
-    ("target", "T", None, "toggle the training-target preview"),
-    ("one_jaw", "X", None, "edit one jaw of a jaw group / the whole group"),
-)
-NUDGE = {"left": (-1, 0), "right": (1, 0), "up": (0, -1), "down": (0, 1),
-         "left10": (-10, 0), "right10": (10, 0), "up10": (0, -10), "down10": (0, 10)}
-ROTATE = {"ccw": 1.0, "cw": -1.0, "ccw15": 15.0, "cw15": -15.0}
-
-
-def cheat_sheet() -> str:
-    seen: set[str] = set()
-    rows = []
-    for action, key, mod, desc in HOTKEYS:
-        if action in seen and action == "delete":
-            continue
-        seen.add(action)
-        combo = (mod.replace("cmd/ctrl", "Ctrl") + "+" if mod else "") + key.capitalize()
-        rows.append(f"`{combo}` {desc}")
-    return "**Keys** (N / P: next / previous sample)  \n" + "  \n".join(rows)
 
 
 class LabelEditing:
@@ -197,7 +149,7 @@ def make_editor_factory(dataset: Dataset, write_labels: str = "overlay", recorde
         return None
 
 
-class Editor:
+class Editor(EditOpsMixin, HandleMixin, HotkeyMixin, TriageMixin):
     """One tab's editor (``session`` is the viewer's ClientSession)."""
 
     def __init__(self, editing: LabelEditing, session: Any) -> None:
@@ -256,20 +208,7 @@ class Editor:
             self.cb_target = gui.add_checkbox("show training target (middle third)", False)
             self.lint_md = gui.add_markdown("")
             gui.add_markdown(cheat_sheet())
-        with gui.add_folder("Triage", expand_by_default=False):
-            self.b_evaluate = gui.add_button("evaluate dataset (all models)")
-            self.eval_md = gui.add_markdown("_evaluate the whole dataset per model (cached per checkpoint), "
-                                            "or give per_sample.csv files below_")
-            self.t_eval = gui.add_text("per_sample.csv (comma-separated)",
-                                       ",".join(str(p) for p in self.editing.eval_dirs))
-            self.b_queue = gui.add_button("build queue")
-            self.b_qnext = gui.add_button("next in queue ▶")
-            # The queue as a clickable table (view, filters, sort, save view): app/table_gui.py.
-            self.triage_table = TablePanel(gui, self.session.app.tables, lambda row, sid: self.session.show(row),
-                                           results_only=True, saved=self.editing.views, title="samples in triage",
-                                           on_order=self._set_queue)
-            self.dd_view, self.t_view_name = self.triage_table.w_view, self.triage_table.w_name
-            self.queue_md = self.triage_table.w_head
+        self._build_triage_gui()
 
         for f in (self.f_x, self.f_y, self.f_angle, self.f_open, self.f_jaw):
             f.on_update(lambda _e: self._from_fields())
@@ -284,16 +223,6 @@ class Editor:
         self.b_note.on_click(lambda _e: self._review_fields())
         self.cb_target.on_update(lambda _e: self.set_target(self.cb_target.value))
         self.cb_one_jaw.on_update(lambda _e: self.set_one_jaw(self.cb_one_jaw.value))
-        self.b_evaluate.on_click(lambda _e: self.evaluate_dataset())
-        self.b_queue.on_click(lambda _e: self.build_queue())
-        self.b_qnext.on_click(lambda _e: self.queue_next())
-
-    def _build_commands(self) -> None:
-        self.commands = []
-        for action, key, mod, desc in HOTKEYS:
-            cmd = self.gui.add_command(f"GT: {desc}", hotkey=key, modifier=mod, description=desc)
-            cmd.on_trigger(lambda _e, a=action: self.hotkey(a))
-            self.commands.append(cmd)
 
     # -- viewer hooks ---------------------------------------------------------------------
     def show(self, index: int, sample: Sample, plane: layout.ImagePlane) -> None:
@@ -410,240 +339,12 @@ class Editor:
         pos = valid.index(self.selected)
         self.select(valid[(pos + delta) % len(valid)])
 
-    # -- edits ----------------------------------------------------------------------------
-    def commit(self, op: dict[str, Any], base_version: int | None = None, *,
-               push_async: bool = False) -> Ack | None:
-        """Apply one op for this tab; tells the user about conflicts and rejections.
-
-        ``push_async``: redraw the other tabs from a helper thread. Used from click callbacks,
-        which the viewer runs holding this tab's lock: taking other tabs' locks from there
-        could deadlock with a tab doing the same towards this one."""
-        if self.sample is None or self.index is None:
-            return None
-        sid, index = self.sample.id, self.index
-        stale: StaleEdit | None = None
-        with self._lock:
-            try:
-                ack = self.store.edit(sid, op, self.version if base_version is None else base_version,
-                                      self.client_name)
-            except StaleEdit as exc:
-                stale = exc
-            except (EditRejected, DataError) as exc:
-                self._notify("Edit rejected", str(exc), "red")
-                self._draw()
-                return None
-            else:
-                self._acked(ack)
-        if stale is not None:  # told, and redrawn with the current state (outside our lock)
-            self._conflict(stale.current.version, stale.current.last_client)
-            return None
-        if push_async:
-            threading.Thread(target=self._push, args=(index, sid), daemon=True).start()
-        else:
-            self._push(index, sid)
-        return ack
-
-    def _acked(self, ack: Ack) -> None:
-        # Reached only after the journal fsync returned: now it may say "saved".
-        self.version = ack.snapshot.version
-        self.last_saved = time.strftime("%H:%M:%S")
-        kind = ack.record.op.get("kind", "edit")
-        self.saved_md.content = (f"**saved ✓** v{ack.snapshot.version} · {kind} · {self.last_saved}"
-                                 + ("" if ack.file_written else " (label file pending)"))
-        self.editing.edited_at[ack.record.sample] = time.time()
-        tables = getattr(self.session.app, "tables", None)
-        if tables is not None:  # the triage's suspects, flags and stale marks follow the edit
-            tables.labels_changed(ack.record.sample)
-        recorder = self.editing.recorder
-        if recorder is not None:
-            sid = ack.record.sample
-            try:
-                recorder.log_edit(describe_record(ack.record), sample_index=self.session.app.store.index_of(sid))
-            except Exception:  # the recording is a log: it must never undo an acknowledged edit
-                traceback.print_exc()
-
-    def _push(self, index: int, sid: str) -> None:
-        """Redraw every tab on this sample with the new labels (outside this tab's lock)."""
-        app = self.session.app
-        sample = self.sample
-        if sample is not None and sample.id == sid:
-            app.labels_changed(index, with_store_labels(sample, self.store))
-        else:
-            app.labels_changed(index)
-
-    def _conflict(self, version: int, who: str) -> None:
-        self._notify("Sample changed in another tab",
-                     f"{who or 'another client'} saved version {version} first; you now see the current "
-                     "labels. Repeat your change if it is still needed.", "yellow")
-        self.saved_md.content = f"⚠ not saved: conflict with {who or 'another client'} (v{version})"
-        if self.index is not None:
-            self._push(self.index, self.sample.id if self.sample else "")
-
-    def _notify(self, title: str, body: str, color: str) -> None:
-        try:
-            self.session.client.add_notification(title, body[:400], color=color, auto_close_seconds=6.0)
-        except Exception:
-            traceback.print_exc()
-
-    def edit_selected(self, new: np.ndarray, base_version: int | None = None,
-                      before: np.ndarray | None = None) -> Ack | None:
-        """Commit ``new`` for the selection: the whole jaw group (``set_group``: one journal
-        record, one undo step) unless one-jaw mode is on; ``before``: the grasp the edit
-        started from (a drag's start), else the current selection."""
-        if self.selected is None:
-            return None
-        rows = self.group_rows()
-        if rows is not None:
-            op = hg.group_op(rows, self.selection_grasp() if before is None else before, new)
-            return None if op is None else self.commit(op, base_version)
-        old = self.grasps()[self.selected]
-        fields = hg.fields_changed(old, new)
-        if not fields and np.isfinite(old).all():
-            return None
-        if not np.isfinite(old).all():
-            fields = dict(zip(("x", "y", "angle", "opening", "jaw"), map(float, new), strict=True))
-        return self.commit({"kind": "set", "index": self.selected, "fields": fields}, base_version)
-
-    def _from_fields(self) -> None:
-        if self._syncing or self.selected is None:
-            return
-        new = np.array([self.f_x.value, self.f_y.value, math.radians(self.f_angle.value),
-                        self.f_open.value, self.f_jaw.value], dtype=np.float64)
-        self.edit_selected(new)
-
-    def _review_fields(self) -> None:
-        if self._syncing:
-            return
-        self.commit({"kind": "review", "reviewed": bool(self.cb_reviewed.value),
-                     "flagged": bool(self.cb_flagged.value), "comment": str(self.t_comment.value)})
-
-    def start_add(self) -> None:
-        with self._lock:
-            self.adding = []
-            self.sel_md.content = "_click one jaw end of the new rectangle on the GT image_"
-
-    def delete(self) -> None:
-        rows = self.group_rows()
-        op = ({"kind": "delete", "index": self.selected} if rows is None
-              else {"kind": "delete_group", "indices": rows.tolist()})
-        if self.selected is not None and self.commit(op):
-            self.selected = None
-            self._draw()
-
-    def duplicate(self) -> None:
-        if self.selected is None:
-            return
-        n = len(self.grasps())
-        if self.commit({"kind": "duplicate", "index": self.selected, "offset": [6.0, 6.0]}):
-            self.select(n)
-
-    def accept_prediction(self) -> None:
-        sel = self.session.view.selected
-        if self.sample is None or sel is None or sel[0] == "gt":
-            self._notify("No prediction selected", "click a predicted rectangle in a model panel first", "yellow")
-            return
-        model, i = sel
-        pred = self.session.app.prediction(self.sample.id, model)
-        if pred is None or i >= len(pred.grasps):
-            return
-        n = len(self.grasps())
-        if self.commit({"kind": "accept", "grasp": pred.grasps[i].tolist(), "model": model,
-                        "score": float(pred.scores[i])}):
-            self.select(n)
-
-    def undo(self) -> None:
-        self._history("undo")
-
-    def redo(self) -> None:
-        self._history("redo")
-
-    def _history(self, kind: str) -> None:
-        try:
-            ack = getattr(self.history, kind)(self.client_name)
-        except NothingToUndo as exc:
-            self._notify(f"Nothing to {kind}", str(exc), "gray")
-            return
-        except (UndoConflict, StaleEdit) as exc:
-            self._notify(f"Cannot {kind}", str(exc), "yellow")
-            return
-        self._acked(ack)
-        sid = ack.record.sample
-        index = self.session.app.store.index_of(sid)
-        if index is None:
-            return
-        if self.sample is not None and self.sample.id == sid:
-            self._push(index, sid)
-        else:
-            self.session.app.labels_changed(index)
-            self.session.show(index)  # jump to the sample the undo changed, so the user sees it
-
-    def hotkey(self, action: str) -> None:
-        """The keyboard review loop."""
-        try:
-            if action == "select_next":
-                self.select_step(+1)
-            elif action == "select_prev":
-                self.select_step(-1)
-            elif action in NUDGE and self.selected is not None:
-                self.edit_selected(hg.nudge(self.selection_grasp(), *NUDGE[action]))
-            elif action in ROTATE and self.selected is not None:
-                self.edit_selected(hg.rotate_by(self.selection_grasp(), ROTATE[action]))
-            elif action == "accept":
-                if self.commit({"kind": "review", "reviewed": True}) is not None:
-                    self.session.go(+1)
-            elif action == "delete":
-                self.delete()
-            elif action == "flag" and self.sample is not None and self.store.has_labels(self.sample.id):
-                flagged = self.store.snapshot(self.sample.id).state.flagged
-                self.commit({"kind": "review", "flagged": not flagged})
-            elif action == "duplicate":
-                self.duplicate()
-            elif action == "add":
-                self.start_add()
-            elif action == "accept_pred":
-                self.accept_prediction()
-            elif action == "undo":
-                self.undo()
-            elif action == "redo":
-                self.redo()
-            elif action == "target":
-                self.cb_target.value = not self.cb_target.value
-            elif action == "one_jaw":
-                self.cb_one_jaw.value = not self.cb_one_jaw.value
-        except Exception:
-            traceback.print_exc()
-
     def set_target(self, on: bool) -> None:
         with self._lock:
             self.show_target = bool(on)
             self._draw()
 
-    # -- drags ----------------------------------------------------------------------------
-    def on_drag(self, event: Any) -> None:
-        """Handle drags (``instance_index`` picks the handle; Shift snaps the angle)."""
-        with self._lock:
-            if self.plane is None or self.selected is None or self.sample is None:
-                return
-            uv = self.plane.world_to_pixel(np.asarray(event.end_position))
-            if event.phase == "start":
-                k = event.instance_index if event.instance_index is not None else 0
-                self._drag = {"handle": hg.HANDLES[int(k)], "grasp": self.selection_grasp(),
-                              "uv": uv, "version": self.version, "index": self.selected, "sample": self.sample.id}
-                return
-            d = self._drag
-            if d is None or d["sample"] != self.sample.id:
-                return
-            new = hg.drag(d["grasp"], d["handle"], d["uv"], uv, snap=event.modifier == "shift")
-            if event.phase == "update":
-                self.saved_md.content = "_editing… (not saved yet)_"
-                self._draw(preview=new)
-                return
-            self._drag = None  # "end" (also fires on cancel/disconnect): commit what was shown
-            if d["index"] != self.selected:
-                return
-        self.edit_selected(new, base_version=d["version"], before=d["grasp"])
-
-    # -- drawing --------------------------------------------------------------------------
+    # -- fields and lint ------------------------------------------------------------------
     def _sync_fields(self) -> None:
         g = self.grasps()
         st = self.store.snapshot(self.sample.id).state if self.sample is not None and self.store.has_labels(
@@ -682,154 +383,3 @@ class Editor:
             probs = lint_grasps(g, shape)
             self._lint_key = key
             self.lint_md.content = ("**lint:** " + "; ".join(f"#{p.index} {p.kind}" for p in probs[:8])) if probs else ""
-
-    def _draw(self, preview: np.ndarray | None = None) -> None:
-        plane = self.plane
-        scene = self.scene
-        prefix = "/panels/gt/edit"
-        if plane is None or self.sample is None:
-            return
-        g = self.grasps()
-        sel = None
-        rows = self.group_rows()
-        members = None
-        if self.selected is not None and self.selected < len(g) and np.isfinite(g[self.selected]).all():
-            sel = self.selection_grasp() if preview is None else preview
-            if rows is not None:  # every jaw of the group, thin, around the thick outline
-                members = g[rows] if preview is None else hg.group_preview(g[rows], self.selection_grasp(), preview)
-        if members is not None:
-            render.draw_rects(scene, f"{prefix}/jaws", members, plane, SELECTED_COLOR, thickness=1.0, z=Z_EDIT)
-        else:
-            scene.remove_by_name(f"{prefix}/jaws")
-        if sel is not None:
-            render.draw_rects(scene, f"{prefix}/selected", sel[None], plane, SELECTED_COLOR, thickness=3.0,
-                              z=Z_EDIT)
-            pts = plane.pixel_to_world(hg.handle_points(sel), plane.centre[2] + Z_EDIT - 0.001)
-            self._ensure_handles(pts.astype(np.float32))
-        else:
-            scene.remove_by_name(f"{prefix}/selected")
-            if self._handles is not None:
-                self._handles.visible = False
-        if self.adding:
-            p = plane.pixel_to_world(self.adding[0], plane.centre[2] + Z_EDIT)
-            scene.add_icosphere(f"{prefix}/first_click", radius=HANDLE_RADIUS * self.handle_scale, color=(255, 140, 0),
-                                position=p)
-        else:
-            scene.remove_by_name(f"{prefix}/first_click")
-        if self.show_target:
-            shown = g.copy()
-            if preview is not None and self.selected is not None:
-                if members is not None and rows is not None:
-                    shown[rows] = members
-                else:
-                    shown[self.selected] = preview
-            rgba = target_preview(shown, self.sample.shape)
-            scene.add_image(f"{prefix}/target", rgba, plane.width, plane.height, format="png",
-                            position=(plane.centre[0], plane.centre[1], plane.centre[2] + Z_TARGET),
-                            cast_shadow=False, receive_shadow=False)
-        else:
-            scene.remove_by_name(f"{prefix}/target")
-        try:
-            self.session.client.flush()
-        except Exception:
-            traceback.print_exc()
-
-    def _ensure_handles(self, positions: np.ndarray) -> None:
-        """One batched icosphere node for the five handles; moved by updating its positions
-        (re-adding it mid-drag would end the drag)."""
-        if self._handles is None:
-            import trimesh
-
-            sphere = trimesh.creation.icosphere(subdivisions=2, radius=HANDLE_RADIUS)
-            n = len(positions)
-            h = self.scene.add_batched_meshes_simple(
-                "/panels/gt/edit/handles", np.asarray(sphere.vertices, dtype=np.float32),
-                np.asarray(sphere.faces, dtype=np.uint32),
-                batched_wxyzs=np.tile(np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32), (n, 1)),
-                batched_positions=positions, batched_colors=HANDLE_COLORS, cast_shadow=False,
-                receive_shadow=False, batched_scales=np.full(n, self.handle_scale, np.float32))
-            h.on_drag("left")(self.on_drag)
-            h.on_drag("left", modifier="shift")(self.on_drag)
-            self._handles = h
-        else:
-            self._handles.batched_positions = positions
-            scales = self._handles.batched_scales
-            if scales is None or len(scales) != len(positions):
-                self._handles.batched_scales = np.full(len(positions), self.handle_scale, np.float32)
-            self._handles.visible = True
-
-    def set_world_per_pixel(self, world_per_px: float) -> None:
-        """The camera zoomed (navigator.py): keep the handles navigation.HANDLE_SCREEN_PX wide."""
-        from cmacf_viz.app.navigation import handle_scale
-
-        scale = handle_scale(world_per_px, HANDLE_RADIUS)
-        if abs(scale - self.handle_scale) <= 0.02 * self.handle_scale:
-            return
-        self.handle_scale = scale
-        if self._handles is not None:
-            self._handles.batched_scales = np.full(len(self._handles.batched_positions), scale, np.float32)
-            self.session.client.flush()
-
-    # -- triage ---------------------------------------------------------------------------
-    def evaluate_dataset(self) -> None:
-        """The *evaluate dataset* button: runs off the UI thread, see :class:`DatasetEvaluation`."""
-        if not self.session.app.models:
-            self._notify("No models", "start the viewer with --model to evaluate", "yellow")
-            return
-        if not self.editing.evaluate_dataset(self.session.app, self):
-            self._notify("Evaluation running", "the dataset is being evaluated already", "gray")
-
-    def _rows(self, source: str = "auto") -> tuple[str, list[triage.EvalRow]] | None:
-        """Rows from the CSV field when it names files (``source="auto"``), else from the
-        dataset evaluation; ``source="evaluation"`` forces the latter. ("", []) when neither
-        is given but the table has results already (``serve --results``)."""
-        paths = [Path(p.strip()) for p in str(self.t_eval.value).split(",") if p.strip()]
-        ev = self.editing.evaluation
-        if source == "evaluation" or (not paths and ev is not None and ev.rows):
-            if ev is None or not ev.rows:
-                self._notify("No evaluation", "click 'evaluate dataset' first", "yellow")
-                return None
-            return "evaluation", list(ev.rows)
-        rows: list[triage.EvalRow] = []
-        for p in paths:
-            csv_path = p / "per_sample.csv" if p.is_dir() else p
-            try:
-                rows += triage.read_per_sample_csv(csv_path)
-            except (OSError, ValueError) as exc:
-                self._notify("Cannot read evaluation", f"{csv_path}: {exc}", "red")
-                return None
-        if not rows and self.session.app.tables.has_results:
-            return "", []
-        if not rows:
-            self._notify("No evaluation", "click 'evaluate dataset', or give one per_sample.csv per model "
-                         "(cmacf-viz eval writes them), or start with --results DIR", "yellow")
-            return None
-        return "csv", rows
-
-    def build_queue(self, source: str = "auto") -> None:
-        """Put the chosen rows in the app's table, apply the view, open the head of the queue."""
-        got = self._rows(source)
-        if got is None:
-            return
-        name, rows = got
-        tables = self.session.app.tables
-        if name:
-            tables.set_source(name, columns_from_rows(rows, tables.ids(), source=name))
-        self.triage_table.refresh()
-        if self.queue:  # the head of a fresh queue, even when the current sample is in it
-            self.session.jump(self.queue[0])
-
-    def _set_queue(self, ids: list[str]) -> None:
-        self.queue = ids
-
-    def queue_next(self) -> None:
-        if not self.queue:
-            return
-        cur = self.sample.id if self.sample is not None else None
-        nxt = self.queue[0] if cur not in self.queue else self.queue[(self.queue.index(cur) + 1) % len(self.queue)]
-        self.session.jump(nxt)
-
-    def save_view(self) -> None:
-        """Save the table's current view (filters + sort) under the typed name."""
-        if self.triage_table.save_view() is None:
-            self._notify("Name the view", "type a name in 'save view as'", "yellow")
