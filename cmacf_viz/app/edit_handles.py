@@ -5,7 +5,7 @@ of :class:`cmacf_viz.app.editing.Editor`; geometry in :mod:`cmacf_viz.labels.han
 from __future__ import annotations
 
 import traceback
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -23,6 +23,12 @@ Z_TARGET = -0.0015
 
 class HandleMixin:
     """Drags and drawing of one tab's :class:`~cmacf_viz.app.editing.Editor`."""
+
+    if TYPE_CHECKING:  # the rest of the editor's state and methods: app/editing.py's Editor
+        _drag: dict[str, Any] | None
+        _handles: Any
+        handle_scale: float
+        def __getattr__(self, name: str) -> Any: ...
 
     def on_drag(self, event: Any) -> None:
         """Handle drags (``instance_index`` picks the handle; Shift snaps the angle)."""

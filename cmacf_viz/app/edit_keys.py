@@ -4,6 +4,7 @@ dispatch of a key to an edit (a mixin of :class:`cmacf_viz.app.editing.Editor`).
 from __future__ import annotations
 
 import traceback
+from typing import TYPE_CHECKING, Any
 
 from cmacf_viz.labels import handles as hg
 
@@ -54,6 +55,9 @@ def cheat_sheet() -> str:
 
 class HotkeyMixin:
     """The hotkeys of one tab's :class:`~cmacf_viz.app.editing.Editor`."""
+
+    if TYPE_CHECKING:  # the rest of the editor's state and methods: app/editing.py's Editor
+        def __getattr__(self, name: str) -> Any: ...
 
     def _build_commands(self) -> None:
         self.commands = []

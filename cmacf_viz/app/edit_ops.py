@@ -8,7 +8,7 @@ import math
 import threading
 import time
 import traceback
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -23,6 +23,11 @@ from cmacf_viz.labels.store import Ack, StaleEdit
 
 class EditOpsMixin:
     """The edits of one tab's :class:`~cmacf_viz.app.editing.Editor`."""
+
+    if TYPE_CHECKING:  # the rest of the editor's state and methods: app/editing.py's Editor
+        selected: int | None
+        adding: list[np.ndarray] | None
+        def __getattr__(self, name: str) -> Any: ...
 
     def commit(self, op: dict[str, Any], base_version: int | None = None, *,
                push_async: bool = False) -> Ack | None:

@@ -5,6 +5,7 @@ the table itself is :mod:`cmacf_viz.app.table_gui`)."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from cmacf_viz.app.table_gui import TablePanel
 from cmacf_viz.app.triage_table import columns_from_rows
@@ -13,6 +14,9 @@ from cmacf_viz.labels import triage
 
 class TriageMixin:
     """The triage queue of one tab's :class:`~cmacf_viz.app.editing.Editor`."""
+
+    if TYPE_CHECKING:  # the rest of the editor's state and methods: app/editing.py's Editor
+        def __getattr__(self, name: str) -> Any: ...
 
     def _build_triage_gui(self) -> None:
         gui = self.gui
