@@ -38,6 +38,7 @@ class Navigator:
         self.session = session
         self.client = session.client
         self.fov = fov
+        self._ref_viewport: tuple[int, int] | None = None  # see _viewport
         self.mode = "2d"
         self._lock = threading.Lock()
         self._script_mode: str | None = None
@@ -81,8 +82,15 @@ class Navigator:
         cam.up_direction = (0.0, -1.0, 0.0)
 
     def _viewport(self) -> tuple[float, float]:
+        """Aspect and GUI share of the view. The browser reports its camera in render pixels,
+        which viser's adaptive resolution scales with the frame rate (1280 CSS px came back as
+        1120 in software GL), while the control panel is 400 CSS px: so the size first used is
+        kept until the aspect changes (a real resize), and reset view always gives one framing."""
         w, h = viewport_size(self.client.camera)
-        return w / h, min(0.6, GUI_WIDTH_PX / w)
+        ref = self._ref_viewport
+        if ref is None or abs(ref[0] / ref[1] - w / h) > 0.01:
+            self._ref_viewport = ref = (w, h)
+        return ref[0] / ref[1], min(0.6, GUI_WIDTH_PX / ref[0])
 
     # -- the controls ----------------------------------------------------------------------
     def layout_changed(self) -> None:

@@ -9,7 +9,14 @@ import shutil
 import cv2
 import numpy as np
 import pytest
-from browser_utils import ServerProcess, browser_page, open_viewer, ready_text, save_small_png, wait_text
+from browser_utils import (
+    ServerProcess,
+    browser_page,
+    open_viewer,
+    ready_text,
+    save_small_png,
+    wait_text,
+)
 from labels_frames import write_scene_frames
 
 from cmacf_viz.data.labelfile import LabelFile

@@ -19,7 +19,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from browser_utils import ServerProcess, browser_page, open_viewer, ready_text, save_small_png, wait_text
+from browser_utils import (
+    ServerProcess,
+    browser_page,
+    open_viewer,
+    ready_text,
+    save_small_png,
+    wait_text,
+)
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(600)]
 MODELS = ["ggcnn", "grconvnet3"]
@@ -116,7 +123,7 @@ def test_navigation_and_layout_in_chromium(tmp_path: Path) -> None:
         with browser_page() as page:
             open_viewer(page, srv.url)
             wait_text(page, ready_text(stems[0], len(MODELS)), timeout=300)
-            for b in range(page.locator(".mantine-Notification-closeButton").count()):
+            for _ in range(page.locator(".mantine-Notification-closeButton").count()):
                 page.locator(".mantine-Notification-closeButton").nth(0).click()
             first = settle(page, 2500)
             save_small_png(first, tmp_path / "nav-1-reset.png")

@@ -8,8 +8,6 @@ points; a real Cornell frame (640 x 480, the case that spilled) checks the same 
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -44,7 +42,7 @@ def test_panels_never_overlap_and_titles_sit_in_their_own_gap(n_models, shape, w
     for i in range(len(rects)):
         for j in range(i + 1, len(rects)):
             assert not overlap(rects[i], rects[j]), (panels[i].key, panels[j].key)
-    for p, r in zip(panels, rects):
+    for p, r in zip(panels, rects, strict=True):
         # The plane keeps the image's aspect ratio, and its title sits above it, inside the gap.
         assert p.plane.height / p.plane.width == pytest.approx(shape[0] / shape[1])
         tx, ty, _ = p.title_position

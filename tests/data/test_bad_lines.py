@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 from cmacf_viz.cli import app
 from cmacf_viz.data.cornell import CornellDataset
 from cmacf_viz.data.jacquard import JacquardDataset
-from cmacf_viz.data.labelfile import LabelFile, parse_entry_text, split_lines
+from cmacf_viz.data.labelfile import LabelFile
 from cmacf_viz.labels.history import History
 from cmacf_viz.labels.lint import lint_path
 from cmacf_viz.labels.state import EditRejected

@@ -14,7 +14,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cmacf_viz.data.imageio import ImageDecodeWarning, _captured_stderr, image_warnings, read_depth, read_rgb
+from cmacf_viz.data.imageio import (
+    ImageDecodeWarning,
+    _captured_stderr,
+    image_warnings,
+    read_depth,
+    read_rgb,
+)
 from cmacf_viz.data.jacquard import JacquardDataset
 from cmacf_viz.data.sample import CorruptImageError
 
