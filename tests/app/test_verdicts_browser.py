@@ -161,6 +161,10 @@ def test_pass_and_fail_marks_in_chromium(served, tmp_path, shots_dir) -> None:
         page.mouse.click(x, y)
         wait_text(page, "reason: IoU too low", timeout=30)
         assert s.view.selected == ("fixed", 1)
+        page.wait_for_timeout(1200)
+        # The selection outline covers part of that failing outline: compare the threshold
+        # change below with the page in this same state.
+        failed = hue_pixels(canvas_shot(page), "fail", box)
 
         # The threshold selector in the page: at 0.40 rank 1 fails too.
         page.locator("input[value='0.25']").first.click()
