@@ -159,6 +159,21 @@ def changed_fraction(a: np.ndarray, b: np.ndarray, tol: int = 24) -> float:
     return float((np.abs(a.astype(np.int16) - b.astype(np.int16)).max(axis=-1) > tol).mean())
 
 
+def page_png(page) -> np.ndarray:
+    """The whole page (canvas and GUI) as an RGB array."""
+    import cv2
+
+    img = cv2.imdecode(np.frombuffer(page.screenshot(), np.uint8), cv2.IMREAD_COLOR)
+    return img[..., ::-1]
+
+
+def close_notifications(page) -> None:
+    """Dismiss the "software WebGL" notice so it does not cover the screenshots."""
+    buttons = page.locator(".mantine-Notification-closeButton")
+    for i in range(buttons.count()):
+        buttons.nth(i).click()
+
+
 def save_small_png(img: np.ndarray, path: Path, width: int = 960) -> Path:
     """Save a screenshot for the docs, downscaled so the repository stays small."""
     import cv2

@@ -16,7 +16,9 @@ from browser_utils import (
     browser_page,
     canvas_shot,
     changed_fraction,
+    close_notifications,
     open_viewer,
+    page_png,
     ready_text,
     save_small_png,
     wait_changed,
@@ -118,21 +120,6 @@ def screen_of(page, panel_key: str, uv: tuple[float, float]) -> tuple[float, flo
     X, Y, _ = panel.plane.pixel_to_world(uv)
     half_h = -pos[2] * math.tan(FOV / 2)
     return vw / 2 + (X - pos[0]) / half_h * vh / 2, vh / 2 + (Y - pos[1]) / half_h * vh / 2
-
-
-def close_notifications(page) -> None:
-    """Dismiss the "software WebGL" notice so it does not cover the screenshots."""
-    buttons = page.locator(".mantine-Notification-closeButton")
-    for i in range(buttons.count()):
-        buttons.nth(i).click()
-
-
-def page_png(page):
-    import cv2
-    import numpy as np
-
-    img = cv2.imdecode(np.frombuffer(page.screenshot(), np.uint8), cv2.IMREAD_COLOR)
-    return img[..., ::-1]
 
 
 def test_screenshots_are_small() -> None:

@@ -21,6 +21,7 @@ from browser_utils import (
     browser_page,
     canvas_shot,
     open_viewer,
+    page_png,
     ready_text,
     save_small_png,
     wait_text,
@@ -52,12 +53,6 @@ def green_pixels(shot: np.ndarray, box) -> int:
     x0, y0, x1, y1 = (int(v) for v in box)
     r, g, b = (shot[max(0, y0):y1, max(0, x0):x1, k].astype(int) for k in range(3))
     return int(((g > 150) & (g - r > 40) & (g - b > 40)).sum())
-
-
-def page_png(page) -> np.ndarray:
-    import cv2
-
-    return cv2.imdecode(np.frombuffer(page.screenshot(), np.uint8), cv2.IMREAD_COLOR)[..., ::-1]
 
 
 def choose(page, current: str, option: str) -> None:

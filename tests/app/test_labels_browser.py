@@ -15,6 +15,7 @@ from browser_utils import (
     browser_page,
     canvas_shot,
     open_viewer,
+    page_png,
     ready_text,
     save_small_png,
     wait_text,
@@ -62,13 +63,6 @@ def blob(shot: np.ndarray, kind: str) -> tuple[float, float]:
     assert n > 1, f"no {kind} handle visible"
     k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))  # one handle (two ends share a colour)
     return float(centres[k][0]), float(centres[k][1])
-
-
-def page_png(page) -> np.ndarray:
-    import cv2
-
-    img = cv2.imdecode(np.frombuffer(page.screenshot(), np.uint8), cv2.IMREAD_COLOR)
-    return img[..., ::-1]
 
 
 def dismiss_notifications(page) -> None:

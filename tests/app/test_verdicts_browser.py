@@ -19,7 +19,9 @@ import pytest
 from browser_utils import (
     browser_page,
     canvas_shot,
+    close_notifications,
     open_viewer,
+    page_png,
     ready_text,
     save_small_png,
     wait_text,
@@ -192,16 +194,3 @@ def test_pass_and_fail_marks_in_chromium(served, tmp_path, shots_dir) -> None:
         page.wait_for_timeout(1200)
         save_small_png(page_png(page), shots_dir / "viewer-verdicts.png")  # docs/img only for docs-shots
         print("screenshots:", tmp_path)
-
-
-def close_notifications(page) -> None:
-    buttons = page.locator(".mantine-Notification-closeButton")
-    for i in range(buttons.count()):
-        buttons.nth(i).click()
-
-
-def page_png(page):
-    import cv2
-
-    img = cv2.imdecode(np.frombuffer(page.screenshot(), np.uint8), cv2.IMREAD_COLOR)
-    return img[..., ::-1]
