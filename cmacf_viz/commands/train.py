@@ -58,6 +58,7 @@ def register(app: typer.Typer) -> None:
         iou_mode: Annotated[str, typer.Option("--iou-mode")] = "raster",
         cache: Annotated[bool, typer.Option("--cache", help="Keep decoded samples in memory.")] = False,
         resume: Annotated[bool, typer.Option("--resume", help="Continue from OUT/last_state.*")] = False,
+        init: Annotated[Path | None, typer.Option("--init", help="Warm start from this checkpoint (same model and config): its epochs count as done, --epochs is the total; Adam starts afresh.")] = None,
         progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
     ) -> None:
         """Adam + exponential decay, Smooth-L1 on the four maps, early stopping on val accuracy."""
@@ -78,7 +79,7 @@ def register(app: typer.Typer) -> None:
                                 fold=fold if folds else None, seed=seed),
                 val_fraction=val_fraction, seed=seed, precision=precision, device=device,
                 workers=workers, augment=not no_augment, zoom_min=zoom_min, iou_mode=iou_mode,
-                cache=cache, resume=resume, progress=progress,
+                cache=cache, resume=resume, progress=progress, init=str(init) if init else None,
                 command=shlex.join(["cmacf-viz", *sys.argv[1:]]))
             result = run(cfg)
         except (ValueError, KeyError) as e:

@@ -20,6 +20,7 @@ import os
 import platform
 import sys
 import time
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -103,6 +104,10 @@ class TrainConfig:
     progress: bool = True
     command: str = ""
     preset: str = "paper"
+    #: warm start: a checkpoint of the same model and config whose weights start this run; its
+    #: card's epochs count as done (the learning-rate decay goes on from there), ``epochs`` is the
+    #: total. Its optimizer state is not in a checkpoint: Adam starts afresh (the card says so).
+    init: str | None = None
 
     def __post_init__(self) -> None:
         if self.precision not in PRECISIONS:
@@ -204,6 +209,38 @@ def _preprocess_for(cfg: TrainConfig, dataset: Any, modality: str) -> Preprocess
     return PreprocessConfig(size=cfg.size, policy=policy, crop=cfg.crop, modality=modality)
 
 
+def warm_start(model: torch.nn.Module, cfg: TrainConfig) -> dict[str, Any]:
+    """Load ``cfg.init``'s weights into ``model``; what the card records about them.
+
+    The checkpoint must be of the same model with the same config (else its weights would start
+    a different network); its card's epochs become the epochs already done."""
+    from cmacf_viz.models.checkpoints import CheckpointError, checkpoint_paths, load_checkpoint
+
+    assert cfg.init is not None
+    weights_path, _ = checkpoint_paths(cfg.init)
+    init_model, card = load_checkpoint(cfg.init)
+    own = getattr(model, "config", cfg.model_config)
+    if card.model != cfg.model or dict(card.config) != dict(own):
+        raise CheckpointError(f"{weights_path}: --init needs a {cfg.model} checkpoint with this run's config; "
+                              f"it holds {card.model} {card.config}")
+    model.load_state_dict(init_model.state_dict())
+    done = int((card.training_data or {}).get("epochs") or 0)
+    if done >= cfg.epochs:
+        raise ValueError(f"{weights_path}: already trained {done} epochs; --epochs ({cfg.epochs}) is the total, "
+                         "so it must be larger")
+    return {"checkpoint": str(weights_path), "sha256": _file_sha256(weights_path), "epochs": done,
+            "optimizer": "fresh Adam (a checkpoint holds no optimizer state)",
+            "command": (card.training_data or {}).get("command")}
+
+
+def _file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
 def _expand(indices: list[int], needed: int) -> list[int]:
     """Repeat a short training split so an epoch of fixed steps has enough samples."""
     if not indices:
@@ -245,7 +282,15 @@ def _train(cfg: TrainConfig, ctx: DistContext, open_dataset: Any, create_model: 
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     scheduler = torch.optim.lr_scheduler.ExponentialLR(optimizer, gamma=cfg.lr_gamma)
     start_epoch, best, bad_epochs, best_epoch, elapsed = 0, (-1.0, -math.inf), 0, -1, 0.0
+    warm: dict[str, Any] | None = None
     resumed = cfg.resume and has_state(out)
+    if cfg.init and not resumed:
+        warm = warm_start(model, cfg)
+        start_epoch = int(warm["epochs"])
+        with warnings.catch_warnings():  # stepping before any optimizer step is the point here
+            warnings.simplefilter("ignore", UserWarning)
+            for _ in range(start_epoch):  # the decay goes on where the first run stopped
+                scheduler.step()
     if cfg.resume and not resumed and ctx.is_main:
         print(f"no resumable state in {out}; starting fresh", file=sys.stderr)
     if resumed:
@@ -255,6 +300,7 @@ def _train(cfg: TrainConfig, ctx: DistContext, open_dataset: Any, create_model: 
         best = (float(meta["best_acc"]), float(meta["best_tiebreak"]))
         bad_epochs, best_epoch = int(meta["bad_epochs"]), int(meta["best_epoch"])
         elapsed = float(meta.get("elapsed_s", 0.0))
+        warm = meta.get("init")
     net: torch.nn.Module = model
     if ctx.enabled:
         net = torch.nn.parallel.DistributedDataParallel(
@@ -325,12 +371,12 @@ def _train(cfg: TrainConfig, ctx: DistContext, open_dataset: Any, create_model: 
         if ctx.is_main:
             if improved:
                 card = _card(cfg, model, pre, split, dataset, epoch + 1, elapsed + time.perf_counter() - t_run,
-                             ctx, None, val_acc)
+                             ctx, None, val_acc, warm)
                 save_checkpoint(model, card, best_stem)
             save_state(out, model, optimizer, scheduler, {
                 "epoch": epoch, "best_acc": best[0], "best_tiebreak": best[1], "bad_epochs": bad_epochs,
                 "best_epoch": best_epoch, "elapsed_s": elapsed + time.perf_counter() - t_run,
-                "config": cfg.to_dict()})
+                "config": cfg.to_dict(), "init": warm})
         barrier(ctx)
         done = epoch + 1
         if bad_epochs >= cfg.patience:
@@ -359,7 +405,7 @@ def _train(cfg: TrainConfig, ctx: DistContext, open_dataset: Any, create_model: 
     if ctx.is_main:
         test = _test(model, cfg, pre, dataset, split.test, out)
         card = _card(cfg, model, pre, split, dataset, done, elapsed + time.perf_counter() - t_run,
-                     ctx, test, best[0])
+                     ctx, test, best[0], warm)
         save_checkpoint(model, card, best_stem)
         log.write(kind="test", best_epoch=best_epoch,
                   accuracy=test.accuracy_dict() if test is not None else None)
@@ -426,7 +472,8 @@ def _test(model: torch.nn.Module, cfg: TrainConfig, pre: PreprocessConfig, datas
 
 
 def _card(cfg: TrainConfig, model: torch.nn.Module, pre: PreprocessConfig, split: Any, dataset: Any,
-          epochs: int, seconds: float, ctx: DistContext, test: EvalResult | None, val_acc: float) -> Any:
+          epochs: int, seconds: float, ctx: DistContext, test: EvalResult | None, val_acc: float,
+          init: dict[str, Any] | None = None) -> Any:
     training = {
         "command": cfg.command, "data": data_manifest(dataset, cfg.data), "split": split.describe(),
         "epochs": epochs, "time_s": round(seconds, 2), "hardware": hardware(),
@@ -438,6 +485,8 @@ def _card(cfg: TrainConfig, model: torch.nn.Module, pre: PreprocessConfig, split
         "augmentation": AugmentConfig(enabled=cfg.augment, zoom_min=cfg.zoom_min).to_dict(),
         "val_accuracy_0.25": val_acc, "width_scale": cfg.width_scale,
     }
+    if init is not None:
+        training["init"] = init
     accuracy = test.accuracy_dict() if test is not None else None
     return cards.trained_card(cfg.model, model, pre, training, accuracy, test_samples=len(split.test))
 

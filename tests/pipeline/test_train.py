@@ -70,6 +70,30 @@ def test_resume_continues_from_the_last_state(box_data: Path, tmp_path: Path) ->
         train(TrainConfig(data=str(box_data), out=str(a), epochs=3, resume=True, **{**TINY, "size": 32}))
 
 
+def test_warm_start_goes_on_from_a_checkpoint(box_data: Path, tmp_path: Path) -> None:
+    """``--init``: a lost resume state need not cost the epochs done; the card says what started it."""
+    first, second = tmp_path / "first", tmp_path / "second"
+    train(TrainConfig(data=str(box_data), out=str(first), epochs=2, command="first", **TINY))
+    start, _ = load_checkpoint(first / "grconvnet3")
+    res = train(TrainConfig(data=str(box_data), out=str(second), epochs=3, init=str(first / "grconvnet3.safetensors"),
+                            **{**TINY, "steps_per_epoch": 1}))
+    assert res.epochs_run == 1
+    assert [e["epoch"] for e in records(second, "epoch")] == [2]
+    assert records(second, "step")[0]["lr"] == pytest.approx(1e-3 * 0.98**2)  # the decay goes on
+    # the first step started from the checkpoint's weights, not from a fresh init
+    _, card = load_checkpoint(second / "grconvnet3")
+    init = card.training_data["init"]
+    assert init["epochs"] == 2 and init["command"] == "first" and len(init["sha256"]) == 64
+    assert card.training_data["epochs"] == 3
+    moved = [float((a - b).detach().abs().max()) for a, b in zip(start.parameters(), res.model.parameters(), strict=True)]
+    assert 0 < max(moved) < 0.05  # one small Adam step away from the checkpoint
+    with pytest.raises(ValueError, match="--epochs.*total"):
+        train(TrainConfig(data=str(box_data), out=str(tmp_path / "c"), epochs=2, init=str(first / "grconvnet3.safetensors"), **TINY))
+    with pytest.raises(ValueError, match="needs a grconvnet3 checkpoint with this run's config"):
+        train(TrainConfig(data=str(box_data), out=str(tmp_path / "d"), epochs=5, init=str(first / "grconvnet3.safetensors"),
+                          **{**TINY, "model_config": {"channel_size": 4}}))
+
+
 def test_object_wise_kfold_split_is_recorded(box_data: Path, tmp_path: Path) -> None:
     from cmacf_viz.pipeline.splitting import SplitSpec
 
