@@ -731,6 +731,7 @@ class ClientSession:
 
 
 _SPLIT_CACHE: dict[tuple[int, int], tuple[object, dict[str, list[int]], dict[str, np.ndarray]]] = {}
+_SPLIT_LOCK = threading.Lock()
 
 
 def split_options(dataset: Dataset) -> list[str]:
@@ -761,10 +762,12 @@ def _splits(dataset: Dataset) -> dict[str, list[int]]:
     from cmacf_viz.data.splits import viewer_splits
 
     key = _split_key(dataset)
-    if key not in _SPLIT_CACHE:
+    with _SPLIT_LOCK:  # the app computes it in the background at start; a tab waits for that
+        if key in _SPLIT_CACHE:
+            return _SPLIT_CACHE[key][1]
         if len(_SPLIT_CACHE) >= 8:  # a few datasets at a time (tests make many); the oldest go
             _SPLIT_CACHE.pop(next(iter(_SPLIT_CACHE)))
         lists = viewer_splits(dataset)
         # The dataset is kept with its entry so that its id cannot be reused by another one.
         _SPLIT_CACHE[key] = (dataset, lists, {k: np.asarray(v, dtype=np.int64) for k, v in lists.items()})
-    return _SPLIT_CACHE[key][1]
+        return lists

@@ -39,6 +39,7 @@ class TableSource:
         self.version = 0
         self._built: tuple[tuple[int, int, int], TriageTable] | None = None
         self._lock = threading.Lock()
+        self._build_lock = threading.RLock()
 
     @classmethod
     def for_app(cls, app: Any, results: Any = None) -> TableSource:
@@ -102,6 +103,10 @@ class TableSource:
         return any(self.sources.values())
 
     def get(self) -> TriageTable:
+        with self._build_lock:  # one build at a time: a tab waits for the app's, not a second one
+            return self._get()
+
+    def _get(self) -> TriageTable:
         ids = self.ids()
         with self._lock:
             version = (self.version, len(ids), id(ids))

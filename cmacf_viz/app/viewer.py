@@ -120,6 +120,17 @@ class ViewerApp:
             self.watch.start()
         if len(self.store):
             self.worker.submit(0, [m.name for m in self.models])
+        # What every tab shares (splits, the samples table) is built now, while nobody waits,
+        # not when the first tab connects (0.7 s of GIL time on 55,000 Jacquard scenes).
+        self._prepared = threading.Thread(target=self._prepare_shared, name="cmacf-prepare", daemon=True)
+        self._prepared.start()
+
+    def _prepare_shared(self) -> None:
+        try:
+            _splits(self.store.dataset)
+            self.tables.get()
+        except Exception:  # a tab that connects computes it again and reports what fails
+            traceback.print_exc()
 
     # -- shared state ----------------------------------------------------------------------
     @property
