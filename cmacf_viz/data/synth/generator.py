@@ -44,7 +44,7 @@ from cmacf_viz.data.synth.render import (
 
 GENERATOR_VERSION = "1.0.0"
 MANIFEST = "synth.json"
-MAX_ATTEMPTS = 6  # a scene whose objects admit no grasp is redrawn (sub-seed), as many times
+MAX_ATTEMPTS = 32  # a scene whose objects admit no grasp is redrawn (sub-seed), as many times
 
 
 @dataclass(frozen=True, slots=True)
