@@ -86,6 +86,17 @@ def count_height(grasps: npt.ArrayLike) -> float:
     return float(np.clip(0.011 * max(extent, 640.0), 7.0, 16.0))
 
 
+#: Digit height as a share of the image's longer side. A panel fits its image, so this is a
+#: screen size: ~11 px on a 450-px panel, whatever the image's resolution (1.1 % gave 5 px on a
+#: 1024² Jacquard frame, too small to read).
+COUNT_SHARE = 0.024
+
+
+def count_height_for_image(width: int, height: int) -> float:
+    """Digit height in image pixels for a ``width`` x ``height`` image (see COUNT_SHARE)."""
+    return float(np.clip(COUNT_SHARE * max(width, height), 6.0, 48.0))
+
+
 def resolve_mode(mode: str, grasps: npt.ArrayLike) -> str:
     if mode not in GT_MODES:
         raise ValueError(f"unknown GT display mode {mode!r}; expected one of {GT_MODES}")
@@ -157,7 +168,8 @@ def draw_gt(scene, name: str, grasps: npt.ArrayLike, plane: ImagePlane, color: t
             mode: str = DEFAULT_GT_MODE, matched: npt.ArrayLike = (), visible: bool = True) -> GtLayers:
     """Draw the GT of one panel as ONE line-segment node ``name`` (grasps and jaw counts);
     removed when there is nothing to draw. Returns what was drawn."""
-    layers = gt_layers(grasps, mode, matched)
+    layers = gt_layers(grasps, mode, matched,
+                       digit_height=count_height_for_image(plane.image_width, plane.image_height))
     segs = layers.all_segments()
     if len(segs) == 0:
         scene.remove_by_name(name)
@@ -177,5 +189,5 @@ def burn_rows(grasps: npt.ArrayLike, mode: str = DEFAULT_GT_MODE) -> npt.NDArray
     return group_outlines(g, jaw_groups(g), jaw="min")
 
 
-__all__ = ["AUTO_MAX_LINES", "DEFAULT_GT_MODE", "GT_MODES", "GtLayers", "axis_segments", "burn_rows", "digit_segments",
+__all__ = ["AUTO_MAX_LINES", "DEFAULT_GT_MODE", "GT_MODES", "GtLayers", "axis_segments", "burn_rows", "count_height_for_image", "digit_segments",
            "draw_gt", "gt_layers", "rect_pixel_segments", "resolve_mode"]
