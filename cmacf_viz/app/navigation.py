@@ -93,6 +93,10 @@ def handle_scale(world_per_px: float, radius: float, screen_px: float = HANDLE_S
     return screen_px * world_per_px / (2.0 * radius)
 
 
+#: Below this camera distance (world units) the view has no usable direction.
+MIN_DISTANCE = 1e-9
+
+
 def face_on_error(position: npt.ArrayLike, look_at: npt.ArrayLike) -> float:
     """Angle (radians) between the camera's view direction and straight down the desk (+z)."""
     d = np.asarray(look_at, dtype=np.float64) - np.asarray(position, dtype=np.float64)
@@ -107,7 +111,9 @@ def face_on(position: npt.ArrayLike, look_at: npt.ArrayLike) -> tuple[tuple[floa
     """The face-on camera that keeps the look-at point and the distance: (position, look_at)."""
     p = np.asarray(position, dtype=np.float64)
     t = np.asarray(look_at, dtype=np.float64)
-    dist = float(np.linalg.norm(t - p)) or 1.0
+    dist = math.dist(p.tolist(), t.tolist())
+    if dist < MIN_DISTANCE:  # on (or all but on) its look-at point: no direction to keep
+        dist = 1.0
     t = np.array([t[0], t[1], 0.0])  # the panels lie in z = 0
     return (float(t[0]), float(t[1]), -dist), (float(t[0]), float(t[1]), 0.0)
 

@@ -180,14 +180,52 @@ def draw_score_labels(scene, prefix: str, prediction: Prediction, plane: ImagePl
 
 
 def draw_heatmap(scene, name: str, rgba: npt.NDArray[np.uint8], plane: ImagePlane, prediction: Prediction,
-                 *, visible: bool = True):
-    """An RGBA heatmap over the part of the image the network saw (its map window)."""
+                 *, visible: bool = True, png: bytes | None = None):
+    """An RGBA heatmap over the part of the image the network saw (its map window);
+    ``png``: ``rgba`` already encoded (cached per sample), so it is not encoded again."""
     if prediction.window is None:
         scene.remove_by_name(name)
         return None
     centre, w, h = plane.window_rect(prediction.window)
-    return scene.add_image(name, rgba, w, h, format="png", position=(centre[0], centre[1], centre[2] + Z_HEAT),
-                    cast_shadow=False, receive_shadow=False, visible=visible)
+    position = (centre[0], centre[1], centre[2] + Z_HEAT)
+    if png is not None:
+        handle = add_encoded_image(scene, name, rgba, png, "png", w, h, position=position, visible=visible)
+        if handle is not None:
+            return handle
+    return scene.add_image(name, rgba, w, h, format="png", position=position,
+                           cast_shadow=False, receive_shadow=False, visible=visible)
+
+
+def encode_png(image: npt.NDArray[np.uint8]) -> bytes:
+    """PNG bytes of an RGB(A) image (what viser sends for an RGBA texture)."""
+    arr = np.ascontiguousarray(image)
+    conv = cv2.COLOR_RGBA2BGRA if arr.ndim == 3 and arr.shape[2] == 4 else cv2.COLOR_RGB2BGR
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(arr, conv))
+    if not ok:
+        raise ValueError("PNG encoding failed")
+    return buf.tobytes()
+
+
+def add_encoded_image(scene, name: str, image: npt.NDArray[np.uint8], data: bytes, fmt: str,
+                      render_width: float, render_height: float, *, position, visible: bool = True):
+    """``scene.add_image`` with the texture already encoded (``data`` in ``fmt``), or None where
+    this viser lacks the internals it builds on (the caller then uses ``add_image``).
+
+    viser 1.1's ``add_image`` encodes its array on every call; this sends the same message with
+    bytes we cached, so a heatmap is encoded once per sample, not on every draw."""
+    try:
+        from viser import _messages
+        from viser._scene_handles import ImageHandle
+    except ImportError:  # pragma: no cover - another viser layout
+        return None
+    message = _messages.ImageMessage(name=name, props=_messages.ImageProps(
+        _format=fmt, _data=data, render_width=render_width, render_height=render_height,  # type: ignore[arg-type]
+        cast_shadow=False, receive_shadow=False, scale=1.0))
+    handle = ImageHandle._make(scene, message, name, (1.0, 0.0, 0.0, 0.0), position, visible)
+    handle._image = image
+    handle._jpeg_quality = None
+    handle._user_format = fmt  # type: ignore[assignment]
+    return handle
 
 
 def cloud_colors(cloud: space3d.Cloud, sample: Sample, source: str,
@@ -270,6 +308,6 @@ def draw_highlight(scene, grasp: npt.ArrayLike | None, plane: ImagePlane | None,
         draw_grippers(scene, "/highlight/gripper", g, depth, K, placement, HIGHLIGHT_COLOR, thickness=5.0)
 
 
-__all__ = ["GT_COLOR", "NEG_COLOR", "burn_rects", "display_image", "encode_jpeg", "set_image", "draw_cloud", "draw_grippers", "draw_heatmap",
+__all__ = ["GT_COLOR", "NEG_COLOR", "burn_rects", "add_encoded_image", "display_image", "encode_jpeg", "encode_png", "set_image", "draw_cloud", "draw_grippers", "draw_heatmap",
            "draw_highlight", "draw_panel_base", "draw_program_anchor", "draw_rects", "draw_score_labels", "sample_rgb",
            "cloud_colors"]

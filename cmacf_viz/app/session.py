@@ -23,6 +23,7 @@ from cmacf_viz.app import (
     space3d,
     summary,
     table_gui,
+    textures,
     verdict_view,
 )
 from cmacf_viz.app import stored as stored_results
@@ -562,9 +563,9 @@ class ClientSession:
             self._draw_gt_grippers(sample)
         heat_name = self._node(panel.key, f"{prefix}/heat")
         if self.view.heatmap != "none" and pred.maps:
-            rgba = colormaps.heatmap_rgba(pred.maps, self.view.heatmap, opacity=self.view.opacity,
-                                          **self.verdict_ui.heat_kwargs(model))  # one range for all panels
-            render.draw_heatmap(self.scene, heat_name, rgba, panel.plane, pred)
+            rgba, png = textures.heatmap_texture(self.app.textures, sample, model, pred, self.view.heatmap,
+                                                 self.view.opacity, self.verdict_ui.heat_kwargs(model))
+            render.draw_heatmap(self.scene, heat_name, rgba, panel.plane, pred, png=png)
         else:
             self.scene.remove_by_name(heat_name)
         top = pred.top(self.view.top_k)

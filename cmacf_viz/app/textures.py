@@ -145,6 +145,11 @@ class DisplayCache:
         """Any other per-sample value (the cloud, ...), made once by ``make``."""
         return self._get(self._key(sample, kind, *extra), make)
 
+    def put(self, sample: Sample, kind: str, value: Any, *extra: Any) -> None:
+        """Replace an entry (one made from data that has since changed)."""
+        with self._lock:
+            self._items[self._key(sample, kind, *extra)] = value
+
     def __len__(self) -> int:
         with self._lock:
             return len(self._items)
@@ -192,3 +197,31 @@ def panel_data(cache: DisplayCache, sample: Sample, side: int, *, burn: npt.Arra
         placement = cache.get(sample, "placement", lambda: space3d.fit_cloud(cloud_plane, K, cloud), kk, cloud_plane)
         fill = cache.depth_fill(sample)
     return PanelData(rgb, rgb_jpeg, depth, depth_jpeg, cloud, placement, fill)
+
+
+def heatmap_texture(cache: DisplayCache, sample: Sample, model: str, prediction: Any, kind: str,
+                    opacity: float, ranges: dict[str, Any]) -> tuple[npt.NDArray[np.uint8], bytes]:
+    """One model's heatmap of ``sample`` as RGBA and PNG bytes, made once per prediction and
+    look (kind, opacity, the shared colour ranges): stepping back to a sample or switching a
+    panel on again costs no colourising or encoding."""
+    from cmacf_viz.app import colormaps, render
+
+    look = (kind, round(float(opacity), 4), tuple(sorted((k, _hashable(v)) for k, v in ranges.items())))
+
+    def make() -> tuple[Any, npt.NDArray[np.uint8], bytes]:
+        rgba = colormaps.heatmap_rgba(prediction.maps, kind, opacity=opacity, **ranges)
+        return prediction, rgba, render.encode_png(rgba)
+
+    made, rgba, png = cache.get(sample, "heat", make, model, look)
+    if made is not prediction:  # a new prediction for the same sample (another checkpoint, a rerun)
+        made, rgba, png = make()
+        cache.put(sample, "heat", (made, rgba, png), model, look)
+    return rgba, png
+
+
+def _hashable(v: Any) -> Any:
+    if isinstance(v, list | tuple):
+        return tuple(_hashable(x) for x in v)
+    if isinstance(v, float):
+        return round(v, 6)
+    return v

@@ -29,7 +29,8 @@ def test_face_on_keeps_the_distance_and_looks_straight_down(pos, look) -> None:
     p, t = navigation.face_on(pos, look)
     assert navigation.face_on_error(p, t) == pytest.approx(0.0, abs=1e-9)
     assert t[2] == 0.0 and p[:2] == t[:2]
-    assert math.dist(p, t) == pytest.approx(max(math.dist(pos, look), 1e-12) if math.dist(pos, look) else 1.0)
+    d = math.dist(pos, look)
+    assert math.dist(p, t) == pytest.approx(d if d >= navigation.MIN_DISTANCE else 1.0)
 
 
 def test_panel_at_and_fit_frame_one_panel() -> None:

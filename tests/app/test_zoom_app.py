@@ -3,6 +3,7 @@ edit handles keep their screen size, textures follow the zoom, the display cache
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import sys
 from pathlib import Path
@@ -86,3 +87,39 @@ def test_display_cache_is_bounded() -> None:
     for i in range(20):
         cache.rgb(Sample(f"s{i}", rgb, None), 32)
     assert len(cache) == 5
+
+
+def test_heatmaps_are_encoded_once_per_prediction_and_look(server) -> None:
+    """A step back to a sample, or the same heatmap drawn again, reuses the PNG; what reaches
+    the scene decodes to the colourised map."""
+    import cv2
+
+    from cmacf_viz.app import colormaps, layout, render
+    from cmacf_viz.core.prediction import MapWindow, Prediction
+    from cmacf_viz.data.sample import Sample
+
+    rng = np.random.default_rng(0)
+    sample = Sample(id="s", rgb=rng.integers(0, 255, (60, 80, 3), dtype=np.uint8), depth=None,
+                    grasps=np.zeros((0, 5)))
+    maps = {"quality": rng.random((32, 32), dtype=np.float32), "angle": rng.random((32, 32), dtype=np.float32),
+            "width": 40 * rng.random((32, 32), dtype=np.float32)}
+    pred = Prediction(model="m", sample_id="s", grasps=np.zeros((0, 5)), scores=np.zeros(0), maps=maps,
+                      window=MapWindow(0.0, 10.0, 60.0, 60.0, 32))
+    cache = textures.DisplayCache()
+    rgba, png = textures.heatmap_texture(cache, sample, "m", pred, "angle", 0.6, {"cmap": "twilight"})
+    np.testing.assert_array_equal(rgba, colormaps.heatmap_rgba(maps, "angle", opacity=0.6, cmap="twilight"))
+    again = textures.heatmap_texture(cache, sample, "m", pred, "angle", 0.6, {"cmap": "twilight"})
+    assert again[1] is png and cache.hits == 1
+    other_look = textures.heatmap_texture(cache, sample, "m", pred, "width", 0.6, {"cmap": "viridis", "width_max": 50.0})
+    assert other_look[1] != png
+    rerun = dataclasses.replace(pred)  # a new prediction of the same sample: not the cached one
+    assert textures.heatmap_texture(cache, sample, "m", rerun, "angle", 0.6, {"cmap": "twilight"})[1] is not png
+
+    plane = layout.ImagePlane(centre=(0.0, 0.0, 0.0), width=1.0, image_width=80, image_height=60)
+    handle = render.draw_heatmap(server.scene, "/heat", rgba, plane, pred, png=png)
+    assert handle._format == "png" and handle._data is png
+    decoded = cv2.imdecode(np.frombuffer(handle._data, np.uint8), cv2.IMREAD_UNCHANGED)
+    np.testing.assert_array_equal(decoded[..., [2, 1, 0, 3]], rgba)
+    plain = render.draw_heatmap(server.scene, "/heat2", rgba, plane, pred)  # viser's own encoding
+    assert (plain.render_width, plain.render_height, tuple(plain.position)) == \
+        (handle.render_width, handle.render_height, tuple(handle.position))
