@@ -6,6 +6,10 @@ side by side:
 * ``serve --data TREE --model cmacf``: seconds to "Serving on";
 * the first page in Chromium: from ``page.goto`` to the status line "overlays 1/1 ready"
   (CMACF-Net's overlays drawn), then the server's RSS;
+* beside it, in the same run and alternating with it (``--rounds``): the demo's first page and
+  the *floor*, a bare viser server whose page shows one markdown line (the client's own start:
+  decompressing and compiling its bundle, the WebGL context under SwiftShader, React's first
+  render), so the big tree's page is read against what any viser page costs on this machine;
 * ``inspect --labels-only``: wall and CPU seconds, every core vs one;
 * ``inspect`` with images, every core vs one, on a smaller tree (``--images-tree``; the full
   tree takes > 25 min per core) and extrapolated to the big tree's size.
@@ -24,6 +28,7 @@ import argparse
 import json
 import os
 import resource
+import statistics
 import subprocess
 import sys
 import time
@@ -84,6 +89,45 @@ def serve_and_first_page(tree: Path, model: str, browser: bool) -> dict[str, flo
     return out
 
 
+def floor_page() -> float:
+    """Seconds from ``page.goto`` to a bare viser page showing one markdown line."""
+    import viser
+
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    server.on_client_connect(lambda client: client.gui.add_markdown("floor page ready"))
+    try:
+        with browser_page() as page:
+            t0 = time.perf_counter()
+            page.goto(f"http://127.0.0.1:{server.get_port()}")
+            wait_text(page, "floor page ready", timeout=120)
+            return time.perf_counter() - t0
+    finally:
+        server.stop()
+
+
+def demo_page(model: str) -> float:
+    """The bundled demo's first page, measured as the big tree's is."""
+    srv = ServerProcess(["--model", model, "--no-record", "--threads", "2"], timeout=300)
+    try:
+        with browser_page() as page:
+            t0 = time.perf_counter()
+            page.goto(srv.url)
+            wait_text(page, "overlays 1/1 ready", timeout=300)
+            return time.perf_counter() - t0
+    finally:
+        srv.stop()
+
+
+def first_pages(tree: Path, model: str, rounds: int) -> dict[str, list[float]]:
+    """Big tree, demo and floor, round-robin, so drift on a shared CPU hits all three alike."""
+    out: dict[str, list[float]] = {"tree": [], "demo": [], "floor": []}
+    for _ in range(rounds):
+        out["floor"].append(floor_page())
+        out["demo"].append(demo_page(model))
+        out["tree"].append(serve_and_first_page(tree, model, True)["first_page"])
+    return out
+
+
 def fmt(v: float | None, unit: str = "s") -> str:
     return "—" if v is None else f"{v:.2f} {unit}"
 
@@ -95,6 +139,7 @@ def main() -> None:
     ap.add_argument("--model", default="cmacf")
     ap.add_argument("--workers", type=int, default=len(os.sched_getaffinity(0)))
     ap.add_argument("--no-browser", action="store_true")
+    ap.add_argument("--rounds", type=int, default=3, help="rounds of big tree / demo / floor first pages")
     ap.add_argument("--skip-serial-labels", action="store_true", help="skip inspect --labels-only -j 1 on the big tree")
     args = ap.parse_args()
     for t in (args.tree, args.images_tree):
@@ -105,6 +150,9 @@ def main() -> None:
 
     res = serve_and_first_page(args.tree, args.model, not args.no_browser)
     print(f"serve: {json.dumps({k: round(v, 3) for k, v in res.items()})}", flush=True)
+    pages = first_pages(args.tree, args.model, args.rounds) if not args.no_browser and args.rounds else {}
+    if pages:
+        print("first pages (s): " + json.dumps({k: [round(x, 2) for x in v] for k, v in pages.items()}), flush=True)
 
     lw, lc, rep = run_inspect(args.tree, w, labels_only=True)
     n = rep["samples"]
@@ -128,6 +176,11 @@ def main() -> None:
           f"({fmt(res.get('serve_cpu'))} CPU) | ≤ {TARGETS['serve']:.0f} s |")
     print(f"| first page with overlays ({args.model}) | {BEFORE['first_page']:.0f} s | {fmt(res.get('first_page'))} "
           f"(server {fmt(res.get('first_page_server_cpu'))} CPU) | ≤ {TARGETS['first_page']:.0f} s |")
+    if pages:
+        med = {k: statistics.median(v) for k, v in pages.items()}
+        print(f"| first page, median of {args.rounds} rounds: big tree / demo / bare viser page | — | "
+              f"{med['tree']:.2f} / {med['demo']:.2f} / {med['floor']:.2f} s (tree = {med['tree'] / med['demo']:.2f}× "
+              f"demo, {med['tree'] / med['floor']:.2f}× floor) | ≤ {TARGETS['first_page']:.0f} s |")
     print(f"| first step after it | — | {fmt(res.get('first_step'))} | — |")
     print(f"| server RSS after the first page | — | {fmt(res.get('rss_gb'), 'GiB')} | ≤ 1 GB |")
     print(f"| inspect --labels-only, {w} workers | {BEFORE['labels_only']:.0f} s (1 core) | {lw:.1f} s "

@@ -59,11 +59,7 @@ def run_viewer(dataset: Any, predictors: Sequence[Any], *, host: str = "127.0.0.
         viewer.stop()
         server.stop()
         return 1
-    labels = [getattr(p, "label", p.name) for p in predictors]
-    echo(f"{len(dataset)} samples from {getattr(dataset, 'root', '?')}; models: {', '.join(labels)}")
-    echo(f"Serving on {url_of(host, bound)}")
-    sys.stdout.flush()
-
+    # Handlers first: whoever reads "Serving on" may stop us at once, and gets a clean shutdown.
     stop = stop if stop is not None else threading.Event()
     if threading.current_thread() is threading.main_thread():
         def on_signal(signum, frame):  # noqa: ARG001 - signal handler signature
@@ -71,6 +67,11 @@ def run_viewer(dataset: Any, predictors: Sequence[Any], *, host: str = "127.0.0.
 
         signal.signal(signal.SIGINT, on_signal)
         signal.signal(signal.SIGTERM, on_signal)
+    labels = [getattr(p, "label", p.name) for p in predictors]
+    echo(f"{len(dataset)} samples from {getattr(dataset, 'root', '?')}; models: {', '.join(labels)}")
+    echo(f"Serving on {url_of(host, bound)}")
+    sys.stdout.flush()
+    viewer.prepare_in_background()
     while not stop.wait(0.5):
         pass
     echo("shutting down")

@@ -120,10 +120,15 @@ class ViewerApp:
             self.watch.start()
         if len(self.store):
             self.worker.submit(0, [m.name for m in self.models])
-        # What every tab shares (splits, the samples table) is built now, while nobody waits,
-        # not when the first tab connects (0.7 s of GIL time on 55,000 Jacquard scenes).
-        self._prepared = threading.Thread(target=self._prepare_shared, name="cmacf-prepare", daemon=True)
-        self._prepared.start()
+
+    def prepare_in_background(self) -> threading.Thread:
+        """Build what every tab shares (splits, the samples table) now, while nobody waits, not
+        when the first tab connects (0.7 s of GIL time there on 55,000 Jacquard scenes). The
+        server calls it once it has printed its URL, so it does not delay that line either; a
+        tab that connects meanwhile waits for this build instead of starting a second one."""
+        thread = threading.Thread(target=self._prepare_shared, name="cmacf-prepare", daemon=True)
+        thread.start()
+        return thread
 
     def _prepare_shared(self) -> None:
         try:

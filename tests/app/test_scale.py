@@ -157,3 +157,35 @@ def test_connect_and_step_do_not_grow_with_the_dataset(trees: dict[int, Path], t
     finally:
         for s in served.values():
             s.close()
+
+
+def test_shared_work_is_done_before_the_first_tab(trees: dict[int, Path], tmp_path: Path,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    """``serve`` builds the splits and the samples table once it has printed its URL: the first
+    tab finds them ready, and a tab that races the build waits for it rather than building twice."""
+    from cmacf_viz.app import session as session_mod
+    from cmacf_viz.data import splits
+
+    built: collections.Counter = collections.Counter()
+    original = splits.viewer_splits
+
+    def counted(dataset, *a, **kw):
+        built["splits"] += 1
+        time.sleep(0.3)  # a slow build, so the tab below connects while it runs
+        return original(dataset, *a, **kw)
+
+    monkeypatch.setattr(splits, "viewer_splits", counted)
+    session_mod._SPLIT_CACHE.clear()
+    served = Served(trees[LARGE], tmp_path / "overlay")
+    try:
+        thread = served.app.prepare_in_background()
+        served.connect()  # during the build
+        thread.join(timeout=30)
+        assert not thread.is_alive()
+        assert built["splits"] == 1
+        table = served.app.tables.get()
+        assert served.app.tables.get() is table and len(table.has_any) == LARGE
+        served.connect()
+        assert built["splits"] == 1
+    finally:
+        served.close()
