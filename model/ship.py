@@ -110,6 +110,7 @@ class RunStatus:
     best_epoch: int | None = None
     finished: bool = False
     best_val: float | None = None
+    warm_epochs: int = 0  # epochs done by the checkpoint a warm start (train --init) began from
 
 
 def run_status(run_dir: Path) -> RunStatus:
@@ -125,6 +126,8 @@ def run_status(run_dir: Path) -> RunStatus:
             continue  # a line being written right now
         kind = rec.get("kind")
         if kind == "start":
+            if not rec.get("resumed") and rec["config"].get("init"):
+                st.warm_epochs = int(rec.get("start_epoch", 0))
             ep = int(rec["config"]["epochs"])
             st.planned_epochs = ep if st.planned_epochs is None else st.planned_epochs
             st.final_epochs = ep
@@ -138,7 +141,7 @@ def run_status(run_dir: Path) -> RunStatus:
                 st.best_epoch, st.best_val = int(rec["epoch"]), float(rec["val_acc_0.25"])
         elif kind == "test":
             st.finished = True
-    st.completed_epochs = len(done)
+    st.completed_epochs = st.warm_epochs + len(done)
     return st
 
 
@@ -287,6 +290,10 @@ def ship_card(card: ModelCard, name: str, run_dir: Path, status: RunStatus, stor
         td["status"] = (f"PARTIAL: training still running when shipped; best checkpoint so far, saved after "
                         f"epoch {ckpt_epochs} ({status.completed_epochs} of {status.planned_epochs} planned "
                         f"epochs completed at ship time)")
+    init = td.get("init")
+    if init:
+        td["status"] += (f"; warm start (train --init) from {rel(init['checkpoint'])} after its {init['epochs']} "
+                         "epochs: that run's resume state was lost with its machine, so Adam restarted")
     td["epochs_at_checkpoint"] = ckpt_epochs
     td["epochs_planned"] = status.planned_epochs
     td["best_epoch"] = best

@@ -31,3 +31,33 @@ fi
 if [[ "${CMACF:-1}" == 1 ]]; then
   run 2 0 cmacf 112 20 --precision bf16
 fi
+# Continuation of the baselines (2026-12-17; CONTINUE=1): the 2026-12-13 runs' resume states were
+# lost with their machine, so each run restarts from its shipped weights (`--init`, a warm start:
+# the checkpoint's epochs count as done, the LR decay goes on, Adam restarts) toward CMACF-Net's
+# 20 epochs, one thread each, side by side with other work on the 2-core CPU, in this order; a
+# run cut at the session's deadline is finalised with `--epochs <completed>` (its card says so).
+if [[ "${CONTINUE:-0}" == 1 ]]; then
+  OUT=${OUT2:-runs/train2}
+  run 1 10 ggcnn 120 20 --init model/ggcnn.safetensors
+  run 1 10 grconvnet3 112 20 --init model/grconvnet3.safetensors
+fi
+# Lever ablation (2026-12-17; ABLATION=1, issue 13): 1000-scene sets, generator seed 11, one
+# lever each, GG-CNN from scratch, 6 epochs, cached decoded samples; scored by
+# bench/lever_ablation.py (see docs/data.md).
+if [[ "${ABLATION:-0}" == 1 ]]; then
+  synth() { local out=$1; shift; [ -f "$out/synth.json" ] || "$CLI" synth "$out" --scenes 1000 --seed 11 \
+    --size 240 --clutter 1-3 --workers 1 "$@"; }
+  synth runs/synthD1000
+  synth runs/synthJ1000 --label-rule jacquard --camera jacquard --placement touching
+  synth runs/synthC1000 --camera jacquard
+  synth runs/synthL1000 --label-rule jacquard
+  synth runs/synthT1000 --placement touching
+  OUT=runs/ablation
+  for set in D J C L T; do
+    DATA=runs/synth${set}1000 common=(--data runs/synth${set}1000 --preset cpu-fast --batch-size 8 --workers 0 \
+      --no-progress --seed 123 --resume --cache)
+    mkdir -p "$OUT/$set"
+    OMP_NUM_THREADS=1 nice -n 10 "$CLI" train --model ggcnn --out "$OUT/$set" --size 120 --epochs 6 \
+      "${common[@]}" >>"$OUT/$set.log" 2>&1
+  done
+fi

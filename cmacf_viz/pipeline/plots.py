@@ -19,7 +19,8 @@ def plot_accuracy_vs_threshold(results: Mapping[str, EvalResult], path: str | Pa
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig, ax = plt.subplots(figsize=(6, 4), dpi=110)
+    many = len(results) > 3  # a legend inside would cover the curves: put it beside the axes
+    fig, ax = plt.subplots(figsize=(9, 4) if many else (6, 4), dpi=110)
     try:
         for label, res in results.items():
             t, acc = res.curve()
@@ -34,7 +35,10 @@ def plot_accuracy_vs_threshold(results: Mapping[str, EvalResult], path: str | Pa
         ax.set_xlim(0.05, 0.95)
         ax.set_title(title or "Accuracy vs Jaccard threshold (angle < 30 deg)")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="lower left")
+        if many:
+            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+        else:
+            ax.legend(fontsize=7, loc="lower left")
         fig.tight_layout()
         fig.savefig(path)
     finally:
