@@ -79,9 +79,10 @@ def _quad_problem(c: npt.NDArray[np.float64]) -> str | None:
     return None
 
 
-def _polygon_area(c: npt.NDArray[np.float64]) -> float:
-    x, y = c[:, 0], c[:, 1]
-    return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+def _polygon_areas(c: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """Shoelace areas of ``(N, 4, 2)`` quadrilaterals."""
+    x, y = c[..., 0], c[..., 1]
+    return 0.5 * np.abs((x * np.roll(y, -1, axis=-1)).sum(-1) - (y * np.roll(x, -1, axis=-1)).sum(-1))
 
 
 def lint_grasps(grasps: npt.ArrayLike, image_size: tuple[int, int] | None = None,
@@ -94,13 +95,23 @@ def lint_grasps(grasps: npt.ArrayLike, image_size: tuple[int, int] | None = None
     if corners is not None:
         finite &= np.array([c is None or bool(np.isfinite(c).all()) for c in corners], dtype=bool)
     max_size = MAX_SIZE_UNKNOWN if image_size is None else MAX_SIZE_FRACTION * max(image_size)
+    # Corners and areas of every finite row at once: the editor lints the shown sample on each
+    # step, and per-row calls took a third of a warm step on the demo (175 grasps a scene).
+    quads = np.zeros((len(g), 4, 2))
+    rows = np.flatnonzero(finite)
+    if rows.size:
+        quads[rows] = grasps_to_corners(g[rows])
+    written = [i for i in rows if corners is not None and corners[i] is not None]
+    for i in written:
+        quads[i] = np.asarray(corners[i], dtype=np.float64)  # type: ignore[index]
+    areas = _polygon_areas(quads)
     for i in range(len(g)):
         if not finite[i]:
             out.append(Problem(i, "nan", "non-finite values (NaN corners): the whole rectangle is invalid"))
             continue
         x, y, a, o, j = g[i]
-        quad = corners[i] if corners is not None and corners[i] is not None else grasps_to_corners(g[i : i + 1])[0]
-        if o <= 1e-6 or j <= 1e-6 or _polygon_area(quad) <= 1e-6:
+        quad = quads[i]
+        if o <= 1e-6 or j <= 1e-6 or areas[i] <= 1e-6:
             out.append(Problem(i, "zero-area", f"zero-area rectangle (opening {o:.3g} px, jaw {j:.3g} px)"))
             continue
         if corners is not None and corners[i] is not None:
