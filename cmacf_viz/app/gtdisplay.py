@@ -21,7 +21,12 @@ the image and cost no DOM element per group).
 
 from __future__ import annotations
 
+import collections
+import hashlib
+import threading
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -97,6 +102,39 @@ def count_height_for_image(width: int, height: int) -> float:
     return float(np.clip(COUNT_SHARE * max(width, height), 6.0, 48.0))
 
 
+_MEMO: collections.OrderedDict[tuple[bytes, str], Any] = collections.OrderedDict()
+_MEMO_LOCK = threading.Lock()
+
+
+def _memo(g: npt.NDArray[np.float64], kind: str, make: Callable[[], Any]) -> Any:
+    """Per-GT-array results (the panels, the depth burn-in and the editor each ask on a step)."""
+    key = (hashlib.blake2b(g.tobytes(), digest_size=16).digest() + bytes(str(g.shape), "ascii"), kind)
+    with _MEMO_LOCK:
+        if key in _MEMO:
+            _MEMO.move_to_end(key)
+            return _MEMO[key]
+    value = make()
+    with _MEMO_LOCK:
+        _MEMO[key] = value
+        while len(_MEMO) > 64:
+            _MEMO.popitem(last=False)
+    return value
+
+
+def groups_of(g: npt.NDArray[np.float64]) -> JawGroups:
+    """:func:`jaw_groups` of a GT array, remembered for the last few arrays drawn."""
+    return _memo(g, "groups", lambda: jaw_groups(g))
+
+
+def outlines_of(g: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """One outline (smallest jaw) per jaw group of ``g``, remembered like :func:`groups_of`."""
+    def make() -> npt.NDArray[np.float64]:
+        out = group_outlines(g, groups_of(g), jaw="min")
+        out.flags.writeable = False  # shared by every caller: nobody may change it in place
+        return out
+    return _memo(g, "outlines", make)
+
+
 def resolve_mode(mode: str, grasps: npt.ArrayLike) -> str:
     if mode not in GT_MODES:
         raise ValueError(f"unknown GT display mode {mode!r}; expected one of {GT_MODES}")
@@ -140,7 +178,8 @@ def gt_layers(grasps: npt.ArrayLike, mode: str = DEFAULT_GT_MODE, matched: npt.A
     ``matched``: GT row indices the shown models were matched with (``matched`` mode). Each
     drawn group of 2+ jaws gets its count just beyond its second jaw end."""
     g = np.asarray(grasps, dtype=np.float64).reshape(-1, 5)
-    groups = jaw_groups(g) if groups is None else groups
+    own = groups is None
+    groups = groups_of(g) if groups is None else groups
     resolved = resolve_mode(mode, g)
     h = count_height(g) if digit_height is None else float(digit_height)
     none = np.zeros((0, 2, 2))
@@ -152,7 +191,7 @@ def gt_layers(grasps: npt.ArrayLike, mode: str = DEFAULT_GT_MODE, matched: npt.A
         sizes = np.array([len(groups.of(r)) for r in rows], dtype=np.int64)
         segs = rect_pixel_segments(shown)
     else:
-        shown = group_outlines(g, groups, jaw="min")
+        shown = outlines_of(g) if own else group_outlines(g, groups, jaw="min")
         sizes = groups.sizes
         segs = rect_pixel_segments(shown) if resolved == "thin outlines" else axis_segments(shown)
     ok = valid_mask(shown) if len(shown) else np.zeros(0, dtype=bool)
@@ -186,7 +225,7 @@ def burn_rows(grasps: npt.ArrayLike, mode: str = DEFAULT_GT_MODE) -> npt.NDArray
     g = np.asarray(grasps, dtype=np.float64).reshape(-1, 5)
     if resolve_mode(mode, g) == "all":
         return g
-    return group_outlines(g, jaw_groups(g), jaw="min")
+    return outlines_of(g)
 
 
 __all__ = ["AUTO_MAX_LINES", "DEFAULT_GT_MODE", "GT_MODES", "GtLayers", "axis_segments", "burn_rows", "count_height_for_image", "digit_segments",
