@@ -1,7 +1,9 @@
-"""One browser tab of the viewer: its GUI, its scene and its view state (:class:`ClientSession`),
-plus the per-dataset splits the sample browser offers. Created by
+"""One browser tab of the viewer (:class:`ClientSession`): its view state and the callbacks that
+change it (browse, show a sample, a model's result arriving, picking, status texts). Created by
 :class:`cmacf_viz.app.viewer.ViewerApp`, one per connected tab; callbacks stay thin and call the
-pure modules (:mod:`layout`, :mod:`colormaps`, :mod:`space3d`, :mod:`summary`).
+pure modules (:mod:`layout`, :mod:`browse`, :mod:`summary`). Its GUI is built by
+:mod:`session_gui`, its scene drawn by :mod:`session_draw`; the per-dataset splits the sample
+browser offers are in :mod:`splits_cache` (all re-exported here and from :mod:`viewer`).
 """
 
 from __future__ import annotations
@@ -16,18 +18,28 @@ import numpy as np
 
 from cmacf_viz.app import (
     browse,
-    colormaps,
     gtdisplay,
     layout,
     render,
     space3d,
     summary,
-    table_gui,
-    textures,
-    verdict_view,
 )
 from cmacf_viz.app import stored as stored_results
-from cmacf_viz.app.navigator import Navigator
+from cmacf_viz.app.session_draw import (  # noqa: F401 - re-exported: imported from here and from viewer
+    CLOUD_FLATTEN_2D,
+    MAX_GT_ON_MODEL_PANEL,
+    SessionDrawing,
+    intrinsics_of,
+)
+from cmacf_viz.app.session_gui import FOV, SessionGui  # noqa: F401 - FOV re-exported
+from cmacf_viz.app.splits_cache import (  # noqa: F401 - re-exported: imported from here and from viewer
+    _SPLIT_CACHE,
+    _SPLIT_LOCK,
+    _split_key,
+    _splits,
+    split_indices,
+    split_options,
+)
 from cmacf_viz.app.state import (
     HEATMAP_KINDS,
     SampleLoadError,
@@ -36,27 +48,12 @@ from cmacf_viz.app.state import (
 from cmacf_viz.app.textures import panel_data
 from cmacf_viz.core.camera import Intrinsics
 from cmacf_viz.core.metric import ImageVerdict
-from cmacf_viz.core.prediction import Prediction
-from cmacf_viz.data.sample import Dataset, Sample
+from cmacf_viz.data.sample import Sample
 
 if TYPE_CHECKING:  # the app creates sessions and followers; only its type is needed here
     from cmacf_viz.app.viewer import ViewerApp
 
-FOV = 1.0  # radians, the top-down camera's vertical field of view
-MAX_GT_ON_MODEL_PANEL = 24
-CLOUD_FLATTEN_2D = 0.02  # depth scale of the cloud in the 2D mode (keeps it inside its panel)
 GUI_WIDTH_PX = 400  # the control panel's width (theme control_width="large"), kept clear of panels
-
-
-def intrinsics_of(sample: Sample) -> Intrinsics:
-    """The sample's intrinsics, else the documented default (60° horizontal field of view)."""
-    h, w = sample.shape
-    K = sample.intrinsics
-    if K is None:
-        return Intrinsics.default_for(w, h)
-    if (K.width, K.height) != (w, h):
-        return K.scaled(w / K.width, h / K.height)
-    return K
 
 
 def viewport_size(camera) -> tuple[int, int]:
@@ -68,7 +65,7 @@ def viewport_size(camera) -> tuple[int, int]:
     return (w, h) if w > 0 and h > 0 else (1280, 720)
 
 
-class ClientSession:
+class ClientSession(SessionGui, SessionDrawing):
     """One browser tab: its GUI, its scene, its view state."""
 
     def __init__(self, app: ViewerApp, client) -> None:
@@ -103,101 +100,6 @@ class ClientSession:
         self._build_gui()
         if app.editor_factory is not None:
             self.editor = app.editor_factory(self)
-
-    # -- GUI -------------------------------------------------------------------------------
-    def _build_gui(self) -> None:
-        gui = self.gui
-        app = self.app
-        n = max(1, len(app.store))
-        self.status = gui.add_markdown("…")
-        if app.notice:
-            gui.add_markdown(app.notice)
-        with gui.add_folder("Sample"):
-            self.slider = gui.add_slider("index", min=0, max=max(0, n - 1), step=1, initial_value=0,
-                                         disabled=n <= 1)
-            self.prev_btn = gui.add_button("◀ prev (P)")
-            self.next_btn = gui.add_button("next (N) ▶")
-            self.jump_text = gui.add_text("jump to id", initial_value="")
-            self.jump_btn = gui.add_button("go")
-            self.split_dd = gui.add_dropdown("split", options=tuple(split_options(app.store.dataset)),
-                                             initial_value="all")
-            self.sort_dd = gui.add_dropdown("order", options=browse.SORTS, initial_value="index")
-            if app.watch is not None:
-                self.follow_cb = gui.add_checkbox("follow live frames", initial_value=True)
-                self.follow_cb.on_update(lambda _: self._set("follow_live", self.follow_cb.value))
-            self.error_md = gui.add_markdown("")
-        with gui.add_folder("Models"):
-            self.model_cbs = {}
-            for m in app.models:
-                cb = gui.add_checkbox(m.title or m.name, initial_value=True)
-                self.model_cbs[m.name] = cb
-                cb.on_update(lambda _e, name=m.name: self._toggle_model(name))
-        with gui.add_folder("Overlays"):
-            self.heat_dd = gui.add_dropdown("heatmap", options=HEATMAP_KINDS, initial_value=self.view.heatmap)
-            self.cmap_dd = gui.add_dropdown("colormap", options=colormaps.SEQUENTIAL + colormaps.CYCLIC,
-                                            initial_value=self.view.cmap)
-            self.opacity = gui.add_slider("opacity", min=0.0, max=1.0, step=0.05, initial_value=self.view.opacity)
-            self.topk = gui.add_slider("top-k", min=1, max=self.app.max_top_k, step=1,
-                                       initial_value=self.view.top_k)
-            self.gt_cb = gui.add_checkbox("GT rectangles", initial_value=True)
-            self.gt_mode_dd = gui.add_dropdown("GT display", options=gtdisplay.GT_MODES, initial_value=self.view.gt_mode)
-            self.neg_cb = gui.add_checkbox("negatives (cneg)", initial_value=True)
-            self.score_cb = gui.add_checkbox("score labels", initial_value=True)
-        self.verdict_ui = verdict_view.VerdictUI(self)  # threshold, legend, colour bar (its own folder)
-        with gui.add_folder("3D"):
-            self.cloud_cb = gui.add_checkbox("point cloud", initial_value=True)
-            self.cloud_dd = gui.add_dropdown("colour cloud by", options=tuple(self.cloud_sources()),
-                                             initial_value="rgb")
-            self.point_size = gui.add_slider("point size", min=0.001, max=0.03, step=0.001, initial_value=0.006)
-            self.gripper_cbs = {"gt": gui.add_checkbox("GT grippers", initial_value=True)}
-            for m in app.models:
-                self.gripper_cbs[m.name] = gui.add_checkbox(f"{m.name} grippers", initial_value=True)
-            for cb in self.gripper_cbs.values():
-                cb.on_update(lambda _e: self._refresh_visibility())
-            self.selection_md = gui.add_markdown("_click a rectangle in 2D to see its gripper in 3D_")
-        with gui.add_folder("Metrics"):
-            self.metrics_md = gui.add_markdown("")
-        with gui.add_folder("Latency", expand_by_default=False):
-            self.latency_md = gui.add_markdown("")
-        with gui.add_folder("Samples", expand_by_default=False):
-            self.samples_md = gui.add_markdown("")
-            self.samples_table = table_gui.TablePanel(
-                gui, app.tables, lambda row, _sid: self.show(row), results_only=False, title="samples",
-                on_order=lambda _ids: self._set_order(show=False) if self.sort_dd.value == browse.TABLE_ORDER
-                else None)
-
-        self.slider.on_update(lambda _: self._from_slider())
-        self.prev_btn.on_click(lambda _: self.go(-1))
-        self.next_btn.on_click(lambda _: self.go(+1))
-        self.jump_btn.on_click(lambda _: self.jump(self.jump_text.value))
-        self.split_dd.on_update(lambda _: self._set_order(split=self.split_dd.value))
-        self.sort_dd.on_update(lambda _: self._set_order())
-        self.heat_dd.on_update(lambda _: (self._set("heatmap", self.heat_dd.value, redraw_models=True),
-                                          stored_results.wants_maps(self)))
-        self.cmap_dd.on_update(lambda _: self._set("cmap", self.cmap_dd.value, redraw_models=True))
-        self.opacity.on_update(lambda _: self._set("opacity", float(self.opacity.value), redraw_models=True))
-        self.topk.on_update(lambda _: self._set("top_k", int(self.topk.value), redraw_models=True))
-        self.gt_cb.on_update(lambda _: self._set("show_gt", self.gt_cb.value, visibility=True))
-        self.gt_mode_dd.on_update(lambda _: self._set("gt_mode", self.gt_mode_dd.value, visibility=True))
-        self.neg_cb.on_update(lambda _: self._set("show_negatives", self.neg_cb.value, visibility=True))
-        self.score_cb.on_update(lambda _: self._set("show_scores", self.score_cb.value, visibility=True))
-        self.cloud_cb.on_update(lambda _: self._set("show_cloud", self.cloud_cb.value, visibility=True))
-        self.cloud_dd.on_update(lambda _: self._set("cloud_color", self.cloud_dd.value, redraw_cloud=True))
-        self.point_size.on_update(lambda _: self._set("cloud_color", self.view.cloud_color, redraw_cloud=True))
-
-        prev_cmd = gui.add_command("Previous sample", hotkey="P", description="step back in the list")
-        next_cmd = gui.add_command("Next sample", hotkey="N", description="step forward in the list")
-        heat_cmd = gui.add_command("Cycle heatmap", hotkey="H", description="none → quality → angle → width")
-        prev_cmd.on_trigger(lambda _: self.go(-1))
-        next_cmd.on_trigger(lambda _: self.go(+1))
-        heat_cmd.on_trigger(lambda _: self.cycle_heatmap())
-        self.nav = Navigator(self, FOV)  # the View folder: 2D / 3D, fit, reset view
-
-    def cloud_sources(self) -> list[str]:
-        out = ["rgb", "depth"]
-        for m in self.app.model_names:
-            out += [f"{m}:quality", f"{m}:angle", f"{m}:width"]
-        return out
 
     # -- view-state changes (the callbacks) -------------------------------------------------
     def start(self) -> None:
@@ -382,40 +284,6 @@ class ClientSession:
             if nb != index:
                 self.app.worker.submit(nb, self.view.models, front=False)
 
-    def _ensure_layout(self, sample: Sample) -> None:
-        key = (sample.shape, tuple(self.view.models), sample.depth is not None)
-        if key == self._layout_key:
-            return
-        for names in self._panel_nodes.values():
-            for name in names:
-                self.scene.remove_by_name(name)
-        for handle in self.images.values():
-            handle.remove()
-        self.images.clear()
-        self._shown.clear()
-        self._panel_nodes.clear()
-        self._score_labels.clear()
-        self.verdict_ui.forget_layout()
-        self.panels = layout.grid_layout(self.view.models, sample.shape, with_depth=sample.depth is not None,
-                                         with_cloud=sample.depth is not None,
-                                         titles={m.name: m.title or m.name for m in self.app.models})
-        self._layout_key = key
-        gt = self.panel("gt")
-        if gt is not None and any(p.kind == "cloud" for p in self.panels):
-            render.draw_program_anchor(self.scene, gt.plane)  # replaced in place, never removed
-        # One frame node per 2D panel (never removed: re-adding keeps its children), so the 3D
-        # mode can hide the panels by toggling one node each (navigator.py).
-        self._groups = {p.key: self.scene.add_frame(render.panel_prefix(p), show_axes=False,
-                                                    visible=self.nav.mode == "2d")
-                        for p in self.panels if p.kind != "cloud"}
-        self.nav.layout_changed()
-
-    def set_panels_visible(self, visible: bool) -> None:
-        """2D mode (True): the panels shown, the cloud flattened; 3D mode: the cloud alone, in 3D."""
-        for handle in getattr(self, "_groups", {}).values():
-            handle.visible = visible
-        self._refresh_visibility()  # the cloud and grippers again, flat (2D) or in depth (3D)
-
     def zoom_changed(self, world_per_px: float, side: int) -> None:
         """Camera moved (2D): keep edit handles a fixed screen size; resend the panels' images
         at the texture size this zoom can show (only when it crosses a size bucket)."""
@@ -434,173 +302,6 @@ class ClientSession:
             self.client.add_notification(title, body, color="yellow", auto_close_seconds=5.0)
         except Exception:
             traceback.print_exc()
-
-    def panel(self, key: str) -> layout.Panel | None:
-        return next((p for p in self.panels if p.key == key), None)
-
-    def _image(self, panel: layout.Panel, image: np.ndarray, data: bytes | None = None) -> None:
-        """Set a panel's image (at display size, ``data`` its cached JPEG), creating the plane
-        (and its click callback) on first use; an image the panel already shows is not resent."""
-        handle = self.images.get(panel.key)
-        shown = image
-        if handle is not None:
-            if self._shown.get(panel.key) is not shown:
-                render.set_image(handle, shown, data)
-                self._shown[panel.key] = shown
-            return
-        self._shown[panel.key] = shown
-        handle = render.draw_panel_base(self.scene, panel, shown)
-        self._panel_nodes.setdefault(panel.key, set()).add(f"{render.panel_prefix(panel)}/title")
-        handle.on_click(lambda event, p=panel: self.on_image_click(p, event))
-        handle.on_click(modifier="alt")(lambda event, p=panel: self.on_image_click(p, event))  # one jaw
-        self.images[panel.key] = handle
-
-    def _node(self, panel_key: str, name: str) -> str:
-        self._panel_nodes.setdefault(panel_key, set()).add(name)
-        return name
-
-    def _draw_sample(self, sample: Sample) -> None:
-        self._ensure_layout(sample)
-        gt = self.panel("gt")
-        assert gt is not None
-        self.K = intrinsics_of(sample) if sample.depth is not None else None
-        cloud_panel = self.panel("cloud")
-        burn = gtdisplay.burn_rows(sample.grasps, self.view.gt_mode) if self.view.show_gt else None
-        data = panel_data(self.app.textures, sample, self.tex_side, burn=burn,
-                                   cloud_plane=None if cloud_panel is None else cloud_panel.plane, K=self.K)
-        self._image(gt, data.rgb, data.rgb_jpeg)
-        self._draw_gt(sample)
-        render.draw_rects(self.scene, self._node("gt", "/panels/gt/negatives"), sample.negatives, gt.plane,
-                          layout.NEG_COLOR, visible=self.view.show_negatives)
-        depth_panel = self.panel("depth")
-        if depth_panel is not None and data.depth is not None:
-            self._image(depth_panel, data.depth, data.depth_jpeg)
-        for p in self.panels:
-            if p.kind == "model":
-                self._image(p, data.rgb, data.rgb_jpeg)
-                self._draw_model_gt(p, sample)
-        if data.cloud is not None and cloud_panel is not None:
-            # Flat in the 2D mode: seen in perspective from above, points behind the panel plane
-            # drift towards the camera axis, out of their cell (space3d.CloudPlacement.flattened).
-            self.cloud, self.depth_fill = data.cloud, data.fill
-            self.placement = (data.placement if self.nav.mode == "3d"
-                              else data.placement.flattened(CLOUD_FLATTEN_2D, cloud_panel.plane.centre[2]))
-            self.scene.add_label(self._node("cloud", "/panels/cloud/title"), cloud_panel.title,
-                                 position=cloud_panel.title_position, anchor="bottom-left", font_screen_scale=0.9)
-            self._draw_gt_grippers(sample)
-        else:
-            self.cloud = self.placement = None
-        if self.editor is not None and gt is not None:
-            try:
-                self.editor.show(self.view.index, sample, gt.plane)
-            except Exception:
-                traceback.print_exc()
-
-    def _matched_gt_rows(self, sample: Sample) -> list[int]:
-        """GT rows the shown models' best predictions were matched with (their verdicts)."""
-        return sorted({v.best_gt for m in self.view.models
-                       if (v := self.app.verdict(sample, m)) is not None and v.best_gt >= 0})
-
-    def _draw_gt(self, sample: Sample) -> None:
-        """The GT panel's rectangles in this tab's display mode (:mod:`gtdisplay`)."""
-        gt = self.panel("gt")
-        if gt is None:
-            return
-        matched = self._matched_gt_rows(sample) if self.view.gt_mode == "matched" else []
-        gtdisplay.draw_gt(self.scene, self._node("gt", "/panels/gt/rects"), sample.grasps, gt.plane, layout.GT_COLOR,
-                          mode=self.view.gt_mode, matched=matched, visible=self.view.show_gt)
-
-    def _draw_gt_grippers(self, sample: Sample) -> None:
-        """GT grippers in 3D: all of them for few rectangles, else those the models matched."""
-        if sample.depth is None or self.K is None or self.placement is None:
-            return
-        grasps = sample.valid_grasps
-        if len(grasps) > MAX_GT_ON_MODEL_PANEL:
-            rows = {v.best_gt for m in self.view.models
-                    if (v := self.app.verdict(sample, m)) is not None and v.best_gt >= 0}
-            grasps = sample.grasps[sorted(rows)]
-        render.draw_grippers(self.scene, self._node("cloud", "/cloud/grippers/gt"), grasps, sample.depth,
-                             self.K, self.placement, layout.GT_COLOR, visible=self.gripper_cbs["gt"].value,
-                             fill=self.depth_fill)
-
-    def _draw_model_gt(self, panel: layout.Panel, sample: Sample) -> None:
-        """GT on a model's panel, thin: all of it when there are few rectangles; else (Jacquard
-        scenes carry ~200) only the one the metric matched with this model's best prediction."""
-        grasps = sample.grasps
-        if len(sample.valid_grasps) > MAX_GT_ON_MODEL_PANEL and panel.model is not None:
-            v = self.app.verdict(sample, panel.model)
-            grasps = grasps[[v.best_gt]] if v is not None and v.best_gt >= 0 else grasps[:0]
-        render.draw_rects(self.scene, self._node(panel.key, f"{render.panel_prefix(panel)}/gt"), grasps,
-                          panel.plane, layout.GT_COLOR, visible=self.view.show_gt, thickness=1.0)
-
-    def predictions(self) -> dict[str, Prediction]:
-        if self.sample is None:
-            return {}
-        out = {}
-        for m in self.view.models:
-            p = self.app.prediction(self.sample.id, m)
-            if p is not None:
-                out[m] = p
-        return out
-
-    def draw_model(self, model: str, gt_grippers: bool = True) -> bool:
-        """Draw one model's overlays for the current sample; False if not computed yet.
-        ``gt_grippers=False`` where the caller has just drawn the GT grippers for the sample
-        (a loop over the models redrew them once per model)."""
-        sample = self.sample
-        panel = self.panel(f"model/{model}")
-        if sample is None or panel is None:
-            return False
-        pred = self.app.prediction(sample.id, model)
-        if pred is None:
-            return False
-        entry = self.app.entry(model)
-        prefix = render.panel_prefix(panel)
-        self._draw_model_gt(panel, sample)
-        if self.view.gt_mode == "matched":
-            self._draw_gt(sample)  # the GT panel shows what the models were matched with
-        if gt_grippers and len(sample.valid_grasps) > MAX_GT_ON_MODEL_PANEL:
-            self._draw_gt_grippers(sample)
-        heat_name = self._node(panel.key, f"{prefix}/heat")
-        if self.view.heatmap != "none" and pred.maps:
-            rgba, png = textures.heatmap_texture(self.app.textures, sample, model, pred, self.view.heatmap,
-                                                 self.view.opacity, self.verdict_ui.heat_kwargs(model))
-            render.draw_heatmap(self.scene, heat_name, rgba, panel.plane, pred, png=png)
-        else:
-            self.scene.remove_by_name(heat_name)
-        top = pred.top(self.view.top_k)
-        stored_results.draw_source_mark(self.scene, self._node(panel.key, f"{prefix}/source"), panel, pred)
-        pv = self.verdict_ui.draw_panel(panel, sample, pred)  # pass solid / fail dashed, matched GT
-        self._score_labels[model] = render.draw_score_labels(
-            self.scene, f"{prefix}/scores", top, panel.plane, self.view.top_k, visible=self.view.show_scores,
-            handles=self._score_labels.get(model), marks=None if pv is None else pv.marks)
-        self._panel_nodes.setdefault(panel.key, set()).update(f"{prefix}/scores/{i}" for i in range(self.app.max_top_k))
-        if sample.depth is not None and self.K is not None and self.placement is not None:
-            render.draw_grippers(self.scene, self._node("cloud", f"/cloud/grippers/{model}"), top.grasps,
-                                 sample.depth, self.K, self.placement, entry.color,
-                                 visible=self.gripper_cbs[model].value, fill=self.depth_fill)
-        return True
-
-    def _redraw_cloud(self) -> None:
-        if self.sample is None or self.cloud is None or self.placement is None:
-            self.scene.remove_by_name("/cloud/points")
-            return
-        cols = render.cloud_colors(self.cloud, self.sample, self.view.cloud_color, self.predictions(),
-                                   self.view.cmap if self.view.cmap in colormaps.SEQUENTIAL else "viridis")
-        render.draw_cloud(self.scene, self._node("cloud", "/cloud/points"), self.cloud, self.placement, cols,
-                          visible=self.view.show_cloud, point_size=float(self.point_size.value))
-
-    def _refresh_visibility(self) -> None:
-        """Apply the toggles by redrawing the affected (cheap, line-segment) nodes."""
-        with self.lock, self.client.atomic():  # one batch: the browser applies it in one frame
-            if self.sample is None:
-                return
-            self._draw_sample(self.sample)
-            for m in self.view.models:
-                self.draw_model(m, gt_grippers=False)
-            self._redraw_cloud()
-            self._redraw_highlight()
-            self.client.flush()
 
     def on_prediction(self, index: int, sample_id: str, model: str) -> None:
         """Worker thread: ``model`` finished on ``sample_id``; draw it if this tab shows it."""
@@ -685,90 +386,9 @@ class ClientSession:
             self.client.flush()
             return self.view.selected
 
-    def _selected_grasp(self) -> tuple[np.ndarray, float | None, layout.Panel] | None:
-        if self.sample is None or self.view.selected is None:
-            return None
-        source, i = self.view.selected
-        if source == "gt":
-            panel = self.panel("gt")
-            if panel is None or i >= len(self.sample.grasps):
-                return None
-            return self.sample.grasps[i], None, panel
-        pred = self.app.prediction(self.sample.id, source)
-        panel = self.panel(f"model/{source}")
-        if pred is None or panel is None or i >= len(pred.grasps):
-            return None
-        return pred.grasps[i], float(pred.scores[i]), panel
-
-    def _redraw_highlight(self) -> None:
-        sel = self._selected_grasp()
-        if sel is None:
-            render.draw_highlight(self.scene, None, None, None, None, None)
-            self.verdict_ui.selection_text()  # clears the match highlight
-            self.selection_md.content = "_click a rectangle in 2D to see its gripper in 3D_"
-            return
-        grasp, score, panel = sel
-        depth = self.sample.depth if self.sample is not None else None
-        render.draw_highlight(self.scene, grasp, panel.plane, depth, self.K, self.placement)
-        centre = opening = None
-        filled = False
-        if depth is not None and self.K is not None:
-            poses = space3d.grasp_poses(grasp[None], depth, self.K)
-            if len(poses.centres):
-                centre, opening, filled = poses.centres[0], float(poses.opening_m[0]), bool(poses.depth_filled[0])
-        assert self.view.selected is not None
-        self.selection_md.content = summary.grasp_markdown(self.view.selected[0], self.view.selected[1], grasp,
-                                                           score, centre, opening, filled)
-        verdict = self.verdict_ui.selection_text()  # its match on the other side, IoU, Δθ, reason
-        if verdict:
-            self.selection_md.content += "\n\n" + verdict
-
     def close(self) -> None:
         if self.editor is not None and hasattr(self.editor, "close"):
             try:
                 self.editor.close()
             except Exception:
                 traceback.print_exc()
-
-
-_SPLIT_CACHE: dict[tuple[int, int], tuple[object, dict[str, list[int]], dict[str, np.ndarray]]] = {}
-_SPLIT_LOCK = threading.Lock()
-
-
-def split_options(dataset: Dataset) -> list[str]:
-    """Splits the browser offers for ``dataset``: ``all``, ``train`` and ``test``."""
-    return ["all", *sorted(_splits(dataset))]
-
-
-def split_indices(dataset: Dataset, split: str) -> np.ndarray | None:
-    """The sorted indices of ``split`` (None for ``all``): one shared array per dataset, so a
-    tab that connects or changes split costs no time in proportion to the dataset size."""
-    if split == "all":
-        return None
-    _splits(dataset)
-    return _SPLIT_CACHE[_split_key(dataset)][2].get(split, np.zeros(0, np.int64))
-
-
-def _split_key(dataset: Dataset) -> tuple[int, int]:
-    # The label store's wrapper (LabeledDataset.base) has the objects of what it wraps: one
-    # computation for both, not a second one when the first tab installs the wrapper.
-    while (base := getattr(dataset, "base", None)) is not None and len(base) == len(dataset):
-        dataset = base
-    return (id(dataset), len(dataset))
-
-
-def _splits(dataset: Dataset) -> dict[str, list[int]]:
-    """train/test indices by the data layer's rules (object-wise where objects are known,
-    else GR-ConvNet's image-wise 90 %), computed once per dataset object and length."""
-    from cmacf_viz.data.splits import viewer_splits
-
-    key = _split_key(dataset)
-    with _SPLIT_LOCK:  # the app computes it in the background at start; a tab waits for that
-        if key in _SPLIT_CACHE:
-            return _SPLIT_CACHE[key][1]
-        if len(_SPLIT_CACHE) >= 8:  # a few datasets at a time (tests make many); the oldest go
-            _SPLIT_CACHE.pop(next(iter(_SPLIT_CACHE)))
-        lists = viewer_splits(dataset)
-        # The dataset is kept with its entry so that its id cannot be reused by another one.
-        _SPLIT_CACHE[key] = (dataset, lists, {k: np.asarray(v, dtype=np.int64) for k, v in lists.items()})
-        return lists
