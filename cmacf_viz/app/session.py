@@ -25,6 +25,7 @@ from cmacf_viz.app import (
     summary,
 )
 from cmacf_viz.app import stored as stored_results
+from cmacf_viz.app.navigator import GUI_WIDTH_PX, viewport_size  # noqa: F401 - re-exported
 from cmacf_viz.app.session_draw import (  # noqa: F401 - re-exported: imported from here and from viewer
     CLOUD_FLATTEN_2D,
     MAX_GT_ON_MODEL_PANEL,
@@ -52,17 +53,6 @@ from cmacf_viz.data.sample import Sample
 
 if TYPE_CHECKING:  # the app creates sessions and followers; only its type is needed here
     from cmacf_viz.app.viewer import ViewerApp
-
-GUI_WIDTH_PX = 400  # the control panel's width (theme control_width="large"), kept clear of panels
-
-
-def viewport_size(camera) -> tuple[int, int]:
-    """The tab's viewport in pixels; 1280 x 720 until the browser has reported its camera."""
-    try:
-        w, h = int(camera.image_width), int(camera.image_height)
-    except (AssertionError, AttributeError):
-        return 1280, 720
-    return (w, h) if w > 0 and h > 0 else (1280, 720)
 
 
 class ClientSession(SessionGui, SessionDrawing):
