@@ -60,4 +60,15 @@ if [[ "${ABLATION:-0}" == 1 ]]; then
     OMP_NUM_THREADS=1 nice -n 10 "$CLI" train --model ggcnn --out "$OUT/$set" --size 120 --epochs 6 \
       "${common[@]}" >>"$OUT/$set.log" 2>&1
   done
+  # the 224-px lever: today's recipe at 224 instead of 120
+  OMP_NUM_THREADS=1 nice -n 10 "$CLI" train --model ggcnn --out "$OUT/D224" --size 224 --epochs 6 \
+    --data runs/synthD1000 --preset cpu-fast --batch-size 8 --workers 0 --no-progress --seed 123 --resume --cache \
+    >>"$OUT/D224.log" 2>&1
+  # CMACF-Net: 2 more epochs from its shipped weights on all three levers, and (the control, same
+  # budget) on today's recipe
+  for set in J D; do
+    OMP_NUM_THREADS=1 nice -n 10 "$CLI" train --model cmacf --out "$OUT/cmacf-$set" --data runs/synth${set}1000 \
+      --size 112 --init model/cmacf.safetensors --preset cpu-fast --epochs 22 --batch-size 8 --workers 0 \
+      --no-progress --seed 123 --resume --cache >>"$OUT/cmacf-$set.log" 2>&1
+  done
 fi
