@@ -58,6 +58,15 @@ def run_info(run: Path) -> dict[str, Any]:
             "train_s": sum(e["epoch_s"] for e in epochs), "best_val": best[-1]["val_acc_0.25"] if best else None}
 
 
+def checkpoint_in(run: Path) -> Path:
+    """The stem of the one checkpoint (``<stem>.safetensors`` + card) a train folder holds."""
+    stems = [w.with_suffix("") for w in sorted(run.glob("*.safetensors")) if w.stem != "last_state"
+             and w.with_suffix(".json").is_file()]
+    if len(stems) != 1:
+        raise SystemExit(f"{run}: expected one checkpoint, found {[s.name for s in stems]}; pass --name")
+    return stems[0]
+
+
 def pct_se(acc: float, n: int) -> str:
     return f"{100 * acc:.1f} ± {100 * math.sqrt(max(acc * (1 - acc), 1e-12) / max(n, 1)):.1f}"
 
@@ -65,13 +74,14 @@ def pct_se(acc: float, n: int) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("runs", nargs="+", type=Path, help="train output folders (the first two are the references)")
-    ap.add_argument("--name", default="ggcnn", help="checkpoint stem in each run folder")
+    ap.add_argument("--name", help="checkpoint stem in each run folder (default: the one card there)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--json", type=Path, help="also write the figures here")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
 
-    cards = {run: ModelCard.from_json(run / f"{args.name}.json") for run in args.runs}
+    stems = {run: run / args.name if args.name else checkpoint_in(run) for run in args.runs}
+    cards = {run: ModelCard.from_json(stems[run].with_suffix(".json")) for run in args.runs}
     refs = [test_split(cards[r]) for r in args.runs[:2]]
     shared_sets = {"today test": refs[0], "levers test": refs[1] if len(refs) > 1 else None,
                    "demo": demo_set(), "real": jacquard_set()}
@@ -89,24 +99,26 @@ def main() -> None:
     rows: list[dict[str, Any]] = []
     t0 = time.perf_counter()
     for run in args.runs:
-        predictor = Predictor.load(cards[run].model, run / args.name)
+        predictor = Predictor.load(cards[run].model, stems[run])
         figures = score(predictor, {"own test": test_split(cards[run]), **shared_sets})
-        rows.append({"run": str(run), "recipe": recipe_of(cards[run]), "size": cards[run].input_size,
+        rows.append({"run": str(run), "model": cards[run].model, "recipe": recipe_of(cards[run]),
+                     "size": cards[run].input_size, "init": (cards[run].training_data or {}).get("init"),
                      **run_info(run), "figures": figures})
         print(f"[{run}] " + "  ".join(f"{k}={100 * v['acc']['0.25']:.1f}" for k, v in figures.items()), flush=True)
     heuristic = score(DepthCentreBaseline(), {"own test": None, **shared_sets})
 
-    print(f"\n{args.name}, top-1 grasp, raster IoU, angle < 30°; accuracy @0.25 in % ± s.e. "
+    print("\ntop-1 grasp, raster IoU, angle < 30°; accuracy @0.25 in % ± s.e. "
           f"(evaluated in {time.perf_counter() - t0:.0f} s, {args.threads} thread)\n")
-    print("| trained on | input | epochs (best) | train min | " + " | ".join(columns) + " |")
-    print("|---|---:|---:|---:|" + "---:|" * len(columns))
+    print("| model | trained on | input | epochs (best) | train min | " + " | ".join(columns) + " |")
+    print("|---|---|---:|---:|---:|" + "---:|" * len(columns))
     for r in rows:
         cells = [pct_se(r["figures"][c]["acc"]["0.25"], r["figures"][c]["n"]) if c in r["figures"] else "—"
                  for c in columns]
-        print(f"| {r['recipe']} | {r['size']} | {r['epochs']} ({r['best_epoch']}) | {r['train_s'] / 60:.0f} | "
-              + " | ".join(cells) + " |")
+        start = f" + {r['init']['epochs']} before" if r.get("init") else ""
+        print(f"| {r['model']} | {r['recipe']} | {r['size']} | {r['epochs']}{start} ({r['best_epoch']}) | "
+              f"{r['train_s'] / 60:.0f} | " + " | ".join(cells) + " |")
     cells = [pct_se(heuristic[c]["acc"]["0.25"], heuristic[c]["n"]) if c in heuristic else "—" for c in columns]
-    print("| depth-centre heuristic (no training) | — | — | — | " + " | ".join(cells) + " |")
+    print("| depth-centre heuristic | (no training) | — | — | — | " + " | ".join(cells) + " |")
     if args.json:
         args.json.write_text(json.dumps({"rows": rows, "heuristic": heuristic}, indent=1))
 

@@ -60,10 +60,10 @@ if [[ "${ABLATION:-0}" == 1 ]]; then
     OMP_NUM_THREADS=1 nice -n 10 "$CLI" train --model ggcnn --out "$OUT/$set" --size 120 --epochs 6 \
       "${common[@]}" >>"$OUT/$set.log" 2>&1
   done
-  # the 224-px lever: today's recipe at 224 instead of 120
-  OMP_NUM_THREADS=1 nice -n 10 "$CLI" train --model ggcnn --out "$OUT/D224" --size 224 --epochs 6 \
+  # the 224-px lever: today's recipe at 228 (GG-CNN needs a multiple of 12) instead of 120
+  OMP_NUM_THREADS=1 nice -n 10 "$CLI" train --model ggcnn --out "$OUT/D228" --size 228 --epochs 6 \
     --data runs/synthD1000 --preset cpu-fast --batch-size 8 --workers 0 --no-progress --seed 123 --resume --cache \
-    >>"$OUT/D224.log" 2>&1
+    >>"$OUT/D228.log" 2>&1
   # CMACF-Net: 2 more epochs from its shipped weights on all three levers, and (the control, same
   # budget) on today's recipe
   for set in J D; do
