@@ -15,12 +15,11 @@ trained on square crops of Cornell's 480-row frames (GG-CNN and GG-CNN2: 300 px;
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from cmacf_viz.models.checkpoints import ModelCard, load_checkpoint
+from cmacf_viz.models.checkpoints import ModelCard, file_sha256, load_checkpoint
 from cmacf_viz.models.legacy import convert
 
 BSD3 = "BSD-3-Clause"
@@ -79,11 +78,7 @@ OFFICIAL: dict[str, OfficialSource] = {
 
 def sha256(path: Path) -> str:
     """Hex sha256 of a file's bytes (model/ship.py uses it too)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
+    return file_sha256(path)
 
 
 def provenance(src: OfficialSource, path: Path) -> dict[str, Any]:

@@ -8,6 +8,7 @@ read with ``weights_only=True`` (see :mod:`cmacf_viz.models.legacy` for the one 
 from __future__ import annotations
 
 import datetime as _dt
+import hashlib
 import json
 import os
 import tempfile
@@ -143,6 +144,16 @@ def code_version() -> str:
         return f"{__version__}+g{sha[:10]}"
     except OSError:
         return __version__
+
+
+def file_sha256(path: str | Path) -> str:
+    """Hex sha256 of a file's bytes, read in 1 MiB blocks (what identifies a checkpoint: its
+    content, not its name or date)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
 
 
 def checkpoint_paths(stem_or_path: str | Path) -> tuple[Path, Path]:

@@ -214,7 +214,12 @@ def warm_start(model: torch.nn.Module, cfg: TrainConfig) -> dict[str, Any]:
 
     The checkpoint must be of the same model with the same config (else its weights would start
     a different network); its card's epochs become the epochs already done."""
-    from cmacf_viz.models.checkpoints import CheckpointError, checkpoint_paths, load_checkpoint
+    from cmacf_viz.models.checkpoints import (
+        CheckpointError,
+        checkpoint_paths,
+        file_sha256,
+        load_checkpoint,
+    )
 
     assert cfg.init is not None
     weights_path, _ = checkpoint_paths(cfg.init)
@@ -228,17 +233,9 @@ def warm_start(model: torch.nn.Module, cfg: TrainConfig) -> dict[str, Any]:
     if done >= cfg.epochs:
         raise ValueError(f"{weights_path}: already trained {done} epochs; --epochs ({cfg.epochs}) is the total, "
                          "so it must be larger")
-    return {"checkpoint": str(weights_path), "sha256": _file_sha256(weights_path), "epochs": done,
+    return {"checkpoint": str(weights_path), "sha256": file_sha256(weights_path), "epochs": done,
             "optimizer": "fresh Adam (a checkpoint holds no optimizer state)",
             "command": (card.training_data or {}).get("command")}
-
-
-def _file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def _expand(indices: list[int], needed: int) -> list[int]:

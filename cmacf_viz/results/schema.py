@@ -63,11 +63,9 @@ def ids_hash(ids: Iterable[str]) -> str:
 
 def file_hash(path: str | Path) -> str:
     """Content hash of a checkpoint file (its bytes, not its name or date)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()[:HASH_LEN]
+    from cmacf_viz.models.checkpoints import file_sha256
+
+    return file_sha256(path)[:HASH_LEN]
 
 
 def untrained_hash(model_name: str, seed: int | None = None) -> str:
