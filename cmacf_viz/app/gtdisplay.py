@@ -21,9 +21,7 @@ the image and cost no DOM element per group).
 
 from __future__ import annotations
 
-import collections
 import hashlib
-import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -32,6 +30,7 @@ import numpy as np
 import numpy.typing as npt
 
 from cmacf_viz.app.layout import ImagePlane, segment_colors
+from cmacf_viz.app.lru import LruCache
 from cmacf_viz.core.grasp import grasps_to_corners, valid_mask
 from cmacf_viz.core.jawgroups import JawGroups, group_outlines, jaw_groups
 
@@ -102,23 +101,14 @@ def count_height_for_image(width: int, height: int) -> float:
     return float(np.clip(COUNT_SHARE * max(width, height), 6.0, 48.0))
 
 
-_MEMO: collections.OrderedDict[tuple[bytes, str], Any] = collections.OrderedDict()
-_MEMO_LOCK = threading.Lock()
+#: Per-GT-array results: the GT panel, the model panels, the depth burn-in and the editor each
+#: ask for them on a step.
+_MEMO = LruCache(64)
 
 
 def _memo(g: npt.NDArray[np.float64], kind: str, make: Callable[[], Any]) -> Any:
-    """Per-GT-array results (the panels, the depth burn-in and the editor each ask on a step)."""
-    key = (hashlib.blake2b(g.tobytes(), digest_size=16).digest() + bytes(str(g.shape), "ascii"), kind)
-    with _MEMO_LOCK:
-        if key in _MEMO:
-            _MEMO.move_to_end(key)
-            return _MEMO[key]
-    value = make()
-    with _MEMO_LOCK:
-        _MEMO[key] = value
-        while len(_MEMO) > 64:
-            _MEMO.popitem(last=False)
-    return value
+    key = (hashlib.blake2b(g.tobytes(), digest_size=16).digest(), g.shape, kind)
+    return _MEMO.get_or_make(key, make)
 
 
 def groups_of(g: npt.NDArray[np.float64]) -> JawGroups:

@@ -87,13 +87,24 @@ def draw_panel_base(scene, panel: Panel, image: npt.NDArray[np.uint8]):
     return handle
 
 
+def _imencode(ext: str, image: npt.NDArray[np.uint8], params: tuple[int, ...] = ()) -> bytes:
+    """``image`` (RGB or RGBA) encoded as OpenCV's ``ext`` (it takes BGR / BGRA)."""
+    arr = np.ascontiguousarray(image)
+    conv = cv2.COLOR_RGBA2BGRA if arr.ndim == 3 and arr.shape[2] == 4 else cv2.COLOR_RGB2BGR
+    ok, buf = cv2.imencode(ext, cv2.cvtColor(arr, conv), list(params))
+    if not ok:
+        raise ValueError(f"{ext[1:].upper()} encoding failed")
+    return buf.tobytes()
+
+
 def encode_jpeg(image: npt.NDArray[np.uint8], quality: int = 85) -> bytes:
     """JPEG bytes as viser's ``add_image(format="jpeg")`` would send them (RGB in)."""
-    ok, buf = cv2.imencode(".jpeg", cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2BGR),
-                           [int(cv2.IMWRITE_JPEG_QUALITY), quality])
-    if not ok:
-        raise ValueError("JPEG encoding failed")
-    return buf.tobytes()
+    return _imencode(".jpeg", image, (int(cv2.IMWRITE_JPEG_QUALITY), quality))
+
+
+def encode_png(image: npt.NDArray[np.uint8]) -> bytes:
+    """PNG bytes of an RGB(A) image (what viser sends for an RGBA texture)."""
+    return _imencode(".png", image)
 
 
 def set_image(handle, image: npt.NDArray[np.uint8], data: bytes | None = None) -> None:
@@ -194,16 +205,6 @@ def draw_heatmap(scene, name: str, rgba: npt.NDArray[np.uint8], plane: ImagePlan
             return handle
     return scene.add_image(name, rgba, w, h, format="png", position=position,
                            cast_shadow=False, receive_shadow=False, visible=visible)
-
-
-def encode_png(image: npt.NDArray[np.uint8]) -> bytes:
-    """PNG bytes of an RGB(A) image (what viser sends for an RGBA texture)."""
-    arr = np.ascontiguousarray(image)
-    conv = cv2.COLOR_RGBA2BGRA if arr.ndim == 3 and arr.shape[2] == 4 else cv2.COLOR_RGB2BGR
-    ok, buf = cv2.imencode(".png", cv2.cvtColor(arr, conv))
-    if not ok:
-        raise ValueError("PNG encoding failed")
-    return buf.tobytes()
 
 
 def add_encoded_image(scene, name: str, image: npt.NDArray[np.uint8], data: bytes, fmt: str,

@@ -12,8 +12,6 @@ Entries are keyed by the sample id and the identity of its image arrays, so a la
 
 from __future__ import annotations
 
-import collections
-import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -24,6 +22,7 @@ import numpy.typing as npt
 
 from cmacf_viz.app import colormaps
 from cmacf_viz.app.layout import GT_COLOR, ImagePlane
+from cmacf_viz.app.lru import LruCache
 from cmacf_viz.core.camera import Intrinsics
 from cmacf_viz.data.sample import Sample
 
@@ -91,7 +90,7 @@ def _array_key(a: Any) -> int:
     return 0 if a is None else id(a)
 
 
-class DisplayCache:
+class DisplayCache(LruCache):
     """Thread-safe LRU of per-sample display data (see the module docstring).
 
     ``capacity`` counts entries (one per sample, size and kind); at the default display size a
@@ -99,26 +98,7 @@ class DisplayCache:
     steps through without growing with the dataset."""
 
     def __init__(self, capacity: int = 256) -> None:
-        self._capacity = capacity
-        self._lock = threading.Lock()
-        self._items: collections.OrderedDict[tuple, Any] = collections.OrderedDict()
-        self.hits = 0
-        self.misses = 0
-
-    def _get(self, key: tuple, make: Callable[[], Any]) -> Any:
-        with self._lock:
-            if key in self._items:
-                self._items.move_to_end(key)
-                self.hits += 1
-                return self._items[key]
-        value = make()  # outside the lock: two tabs may compute the same entry once each, at worst
-        with self._lock:
-            self.misses += 1
-            self._items[key] = value
-            self._items.move_to_end(key)
-            while len(self._items) > self._capacity:
-                self._items.popitem(last=False)
-        return value
+        super().__init__(capacity)
 
     @staticmethod
     def _key(sample: Sample, kind: str, *extra: Any) -> tuple:
@@ -130,29 +110,24 @@ class DisplayCache:
             if sample.rgb is not None:
                 return np.ascontiguousarray(downscale(sample.rgb, side))
             return self.depth_rgb(sample, side)
-        return self._get(self._key(sample, "rgb", side), make)
+        return self.get_or_make(self._key(sample, "rgb", side), make)
 
     def depth_rgb(self, sample: Sample, side: int) -> npt.NDArray[np.uint8]:
         """The depth panel's image at ``side``: see :func:`depth_display`."""
         assert sample.depth is not None
-        return self._get(self._key(sample, "depth", side), lambda: depth_display(sample.depth, side))
+        return self.get_or_make(self._key(sample, "depth", side), lambda: depth_display(sample.depth, side))
 
     def depth_fill(self, sample: Sample) -> float:
         assert sample.depth is not None
-        return self._get(self._key(sample, "fill"), lambda: fill_depth(sample.depth))
+        return self.get_or_make(self._key(sample, "fill"), lambda: fill_depth(sample.depth))
 
     def get(self, sample: Sample, kind: str, make: Callable[[], Any], *extra: Any) -> Any:
         """Any other per-sample value (the cloud, ...), made once by ``make``."""
-        return self._get(self._key(sample, kind, *extra), make)
+        return self.get_or_make(self._key(sample, kind, *extra), make)
 
-    def put(self, sample: Sample, kind: str, value: Any, *extra: Any) -> None:
+    def replace(self, sample: Sample, kind: str, value: Any, *extra: Any) -> None:
         """Replace an entry (one made from data that has since changed)."""
-        with self._lock:
-            self._items[self._key(sample, kind, *extra)] = value
-
-    def __len__(self) -> int:
-        with self._lock:
-            return len(self._items)
+        self.put(self._key(sample, kind, *extra), value)
 
 
 @dataclass(frozen=True, slots=True)
@@ -204,7 +179,7 @@ def heatmap_texture(cache: DisplayCache, sample: Sample, model: str, prediction:
     """One model's heatmap of ``sample`` as RGBA and PNG bytes, made once per prediction and
     look (kind, opacity, the shared colour ranges): stepping back to a sample or switching a
     panel on again costs no colourising or encoding."""
-    from cmacf_viz.app import colormaps, render
+    from cmacf_viz.app import render  # render imports this module's users, not this module
 
     look = (kind, round(float(opacity), 4), tuple(sorted((k, _hashable(v)) for k, v in ranges.items())))
 
@@ -215,7 +190,7 @@ def heatmap_texture(cache: DisplayCache, sample: Sample, model: str, prediction:
     made, rgba, png = cache.get(sample, "heat", make, model, look)
     if made is not prediction:  # a new prediction for the same sample (another checkpoint, a rerun)
         made, rgba, png = make()
-        cache.put(sample, "heat", (made, rgba, png), model, look)
+        cache.replace(sample, "heat", (made, rgba, png), model, look)
     return rgba, png
 
 
