@@ -17,7 +17,8 @@ def synth(
     meshes: Annotated[Path | None, typer.Option("--meshes", exists=True, file_okay=False,
                                                 help="folder of .obj/.stl/.ply meshes to use instead of the procedural families")] = None,
     views: Annotated[int, typer.Option("--views", min=1, help="camera views per scene")] = 1,
-    families: Annotated[str | None, typer.Option("--families", help="comma-separated families (default: all; 'user' = --meshes)")] = None,
+    families: Annotated[str | None, typer.Option("--families", help="comma-separated families (default: all; 'user' = --meshes); "
+                                                                   "a family listed twice is drawn twice as often")] = None,
     workers: Annotated[int, typer.Option("--workers", min=1, help="worker processes")] = 1,
     quiet: Annotated[bool, typer.Option("--quiet", help="no progress bar")] = False,
     label_rule: Annotated[str, typer.Option("--label-rule", help="default; jacquard: jaws of a grasp share x, y, angle, "

@@ -59,6 +59,7 @@ def register(app: typer.Typer) -> None:
         cache: Annotated[bool, typer.Option("--cache", help="Keep decoded samples in memory.")] = False,
         resume: Annotated[bool, typer.Option("--resume", help="Continue from OUT/last_state.*")] = False,
         init: Annotated[Path | None, typer.Option("--init", help="Warm start from this checkpoint (same model and config): its epochs count as done, --epochs is the total; Adam starts afresh.")] = None,
+        stereo_share: Annotated[float, typer.Option("--stereo-share", min=0.0, max=1.0, help="Share of training examples that take the scene's stereo_depth.tiff instead of its perfect depth (Jacquard format); validation and test keep the perfect depth.")] = 0.0,
         progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
     ) -> None:
         """Adam + exponential decay, Smooth-L1 on the four maps, early stopping on val accuracy."""
@@ -80,6 +81,7 @@ def register(app: typer.Typer) -> None:
                 val_fraction=val_fraction, seed=seed, precision=precision, device=device,
                 workers=workers, augment=not no_augment, zoom_min=zoom_min, iou_mode=iou_mode,
                 cache=cache, resume=resume, progress=progress, init=str(init) if init else None,
+                stereo_share=stereo_share,
                 command=shlex.join(["cmacf-viz", *sys.argv[1:]]))
             result = run(cfg)
         except (ValueError, KeyError) as e:

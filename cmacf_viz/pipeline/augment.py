@@ -13,6 +13,11 @@ Augmentation (GR-ConvNet's, plus a random crop):
 Each example's random draw depends only on ``(seed, epoch, position)``: reproducible across
 DataLoader workers, DDP ranks and resumed runs. Targets come from ``core.maps.encode_maps`` in
 network pixels (width scale as configured; GR-ConvNet's 150 by default).
+
+**Depth mix** (optional): a second reader of the same scenes (Jacquard's ``stereo_depth.tiff``)
+supplies the depth of a drawn share of the examples, so a network sees sensor-like holes and
+noise as well as perfect depth. The draw has its own stream: without the mix, examples are
+unchanged.
 """
 
 from __future__ import annotations
@@ -92,16 +97,23 @@ class GraspTorchDataset(torch.utils.data.Dataset):
 
     def __init__(self, dataset: Dataset, indices: Sequence[int], cfg: PreprocessConfig,
                  aug: AugmentConfig | None = None, seed: int = 0, width_scale: float = 150.0,
-                 cache: bool = False) -> None:
+                 cache: bool = False, alt_dataset: Dataset | None = None, alt_share: float = 0.0) -> None:
+        if not 0.0 <= alt_share <= 1.0:
+            raise ValueError(f"the alternative depth's share must be in [0, 1], got {alt_share}")
+        if alt_dataset is not None and len(alt_dataset) != len(dataset):
+            raise ValueError(f"the alternative depth reader has {len(alt_dataset)} samples, the dataset {len(dataset)}")
         self.dataset = dataset
+        self.alt_dataset = alt_dataset if alt_share > 0 else None
+        self.alt_share = float(alt_share)
         self.indices = [int(i) for i in indices]
         self.cfg = cfg
         self.aug = aug if aug is not None else AugmentConfig()
         self.seed = int(seed)
         self.width_scale = float(width_scale)
         self.epoch = 0
-        self._cache: dict[int, Sample] | None = {} if cache else None
+        self._cache: dict[tuple[int, bool], Sample] | None = {} if cache else None
         self.bad: dict[int, str] = {}
+        self.alt_bad: dict[int, str] = {}
 
     def set_epoch(self, epoch: int) -> None:
         self.epoch = int(epoch)
@@ -111,11 +123,17 @@ class GraspTorchDataset(torch.utils.data.Dataset):
 
     def __getitem__(self, i: int) -> tuple[torch.Tensor, torch.Tensor, int]:
         rng = np.random.default_rng([self.seed, self.epoch, i])
-        index, sample = self._load_or_next(i)
+        index, sample = self._load_or_next(i, self.uses_alt(i))
         x, y = make_example(sample, self.cfg, self.aug, rng, self.width_scale)
         return torch.from_numpy(x), torch.from_numpy(y), index
 
-    def _load_or_next(self, i: int) -> tuple[int, Sample]:
+    def uses_alt(self, i: int) -> bool:
+        """Whether position ``i`` of this epoch takes its depth from the alternative reader."""
+        if self.alt_dataset is None:
+            return False
+        return bool(np.random.default_rng([self.seed, self.epoch, i, 1]).random() < self.alt_share)
+
+    def _load_or_next(self, i: int, alt: bool = False) -> tuple[int, Sample]:
         """A sample that fails to load is reported once and replaced by the next good one, so
         one bad file never stops a training run (the replacement is deterministic)."""
         for step in range(len(self.indices)):
@@ -123,16 +141,29 @@ class GraspTorchDataset(torch.utils.data.Dataset):
             if index in self.bad:
                 continue
             try:
-                return index, self._load(index)
+                return index, self._load(index, alt)
             except DataError as e:
                 self.bad[index] = str(e)
                 warnings.warn(f"skipping a training sample that does not load: {e}", stacklevel=2)
         raise DataError(getattr(self.dataset, "root", "dataset"), "no training sample could be loaded")
 
-    def _load(self, index: int) -> Sample:
-        """Decoding a 1024 px Jacquard frame costs more than augmenting it: cache on request."""
-        if self._cache is None:
-            return self.dataset.load(index)
-        if index not in self._cache:
-            self._cache[index] = self.dataset.load(index)
-        return self._cache[index]
+    def _load(self, index: int, alt: bool = False) -> Sample:
+        """Decoding a 1024 px Jacquard frame costs more than augmenting it: cache on request.
+        A scene without the alternative depth file keeps its primary depth (warned once)."""
+        if alt and index in self.alt_bad:
+            alt = False
+        key = (index, alt)
+        if self._cache is not None and key in self._cache:
+            return self._cache[key]
+        if alt:
+            try:
+                sample = self.alt_dataset.load(index)  # type: ignore[union-attr]
+            except DataError as e:
+                self.alt_bad[index] = str(e)
+                warnings.warn(f"using perfect depth for a sample whose other depth does not load: {e}", stacklevel=2)
+                return self._load(index, False)
+        else:
+            sample = self.dataset.load(index)
+        if self._cache is not None:
+            self._cache[key] = sample
+        return sample

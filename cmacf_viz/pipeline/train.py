@@ -108,6 +108,9 @@ class TrainConfig:
     #: card's epochs count as done (the learning-rate decay goes on from there), ``epochs`` is the
     #: total. Its optimizer state is not in a checkpoint: Adam starts afresh (the card says so).
     init: str | None = None
+    #: share of training examples whose depth is the scene's ``stereo_depth.tiff`` (Jacquard
+    #: format) instead of its perfect depth; validation and test keep the dataset's depth
+    stereo_share: float = 0.0
 
     def __post_init__(self) -> None:
         if self.precision not in PRECISIONS:
@@ -118,6 +121,8 @@ class TrainConfig:
             raise ValueError("steps per epoch must be at least 1")
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val fraction must be in [0, 1), got {self.val_fraction}")
+        if not 0.0 <= self.stereo_share <= 1.0:
+            raise ValueError(f"stereo share must be in [0, 1], got {self.stereo_share}")
 
     @property
     def stem_name(self) -> str:
@@ -238,6 +243,19 @@ def warm_start(model: torch.nn.Module, cfg: TrainConfig) -> dict[str, Any]:
             "command": (card.training_data or {}).get("command")}
 
 
+def stereo_reader(cfg: TrainConfig, dataset: Any, open_dataset: Any) -> Any:
+    """The same scenes read with Jacquard's stereo depth, for ``stereo_share`` (None without)."""
+    if cfg.stereo_share <= 0:
+        return None
+    if getattr(dataset, "format", "") != "jacquard":
+        raise ValueError(f"{cfg.data}: a stereo share needs a Jacquard-format dataset (its stereo_depth.tiff), "
+                         f"not {getattr(dataset, 'format', 'this format')}")
+    stereo = open_dataset(cfg.data, "jacquard", depth="stereo")
+    if stereo.ids != dataset.ids:
+        raise ValueError(f"{cfg.data}: the stereo-depth reader lists other scenes than the dataset")
+    return stereo
+
+
 def _expand(indices: list[int], needed: int) -> list[int]:
     """Repeat a short training split so an epoch of fixed steps has enough samples."""
     if not indices:
@@ -309,8 +327,9 @@ def _train(cfg: TrainConfig, ctx: DistContext, open_dataset: Any, create_model: 
     if steps is not None:
         train_idx = _expand(train_idx, steps * per_rank * ctx.world_size)
     aug = AugmentConfig(enabled=cfg.augment, zoom_min=cfg.zoom_min)
-    tds = GraspTorchDataset(dataset, train_idx, pre, aug, seed=cfg.seed,
-                            width_scale=cfg.width_scale, cache=cfg.cache)
+    tds = GraspTorchDataset(dataset, train_idx, pre, aug, seed=cfg.seed, width_scale=cfg.width_scale,
+                            cache=cfg.cache, alt_dataset=stereo_reader(cfg, dataset, open_dataset),
+                            alt_share=cfg.stereo_share)
     sampler = DistributedSampler(tds, num_replicas=ctx.world_size, rank=ctx.rank, shuffle=True,
                                  seed=cfg.seed, drop_last=False)
     loader = DataLoader(tds, batch_size=per_rank, sampler=sampler, num_workers=cfg.workers,
@@ -411,7 +430,7 @@ def _train(cfg: TrainConfig, ctx: DistContext, open_dataset: Any, create_model: 
     return TrainResult(model.cpu(), card, best_path, best_epoch, done - start_epoch, test, history, last_hash)
 
 
-RESUME_MUST_MATCH = ("model", "model_config", "size", "policy", "crop", "data", "split", "seed")
+RESUME_MUST_MATCH = ("model", "model_config", "size", "policy", "crop", "data", "split", "seed", "stereo_share")
 
 
 def _check_resumable(out: Path, cfg: TrainConfig) -> None:
@@ -482,6 +501,8 @@ def _card(cfg: TrainConfig, model: torch.nn.Module, pre: PreprocessConfig, split
         "augmentation": AugmentConfig(enabled=cfg.augment, zoom_min=cfg.zoom_min).to_dict(),
         "val_accuracy_0.25": val_acc, "width_scale": cfg.width_scale,
     }
+    if cfg.stereo_share > 0:
+        training["stereo_share"] = cfg.stereo_share
     if init is not None:
         training["init"] = init
     accuracy = test.accuracy_dict() if test is not None else None

@@ -182,6 +182,20 @@ def test_user_mesh_folder(tmp_path: Path) -> None:
     assert len(JacquardDataset(tmp_path / "out")) == 3
 
 
+def test_meshes_mixed_with_families_weighted_and_recorded(tmp_path: Path) -> None:
+    """User meshes added to procedural families: a family listed twice is drawn twice as often,
+    and the recorded command reproduces the mix."""
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    trimesh.creation.box(extents=[0.08, 0.04, 0.03]).export(meshes / "brick.stl")
+    fams = ["box", "user", "user"]
+    data = generate_dataset(tmp_path / "out", scenes=6, seed=2, size=SIZE, meshes=meshes, families=fams,
+                            progress=False)
+    assert data["families"] == fams and "--families box,user,user" in data["command"]
+    firsts = [s["objects"][0]["name"] for s in data["scene_list"]]
+    assert firsts == ["box", "brick", "brick"] * 2  # the first object cycles through the list
+
+
 def test_bad_mesh_folder_is_a_typed_error(tmp_path: Path) -> None:
     (tmp_path / "empty").mkdir()
     with pytest.raises(MeshFolderError, match="empty"):

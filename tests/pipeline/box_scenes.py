@@ -7,9 +7,11 @@ from pathlib import Path
 import numpy as np
 
 
-def make_box_scenes(root: Path, n: int = 8, size: int = 96, seed: int = 0, objects: int = 4) -> Path:
+def make_box_scenes(root: Path, n: int = 8, size: int = 96, seed: int = 0, objects: int = 4,
+                    stereo: bool = False) -> Path:
     """``n`` scenes of one raised box each on a table plane; grasps close across the box's short
-    side (a learnable, unambiguous target). ``objects`` distinct object hashes (for object splits)."""
+    side (a learnable, unambiguous target). ``objects`` distinct object hashes (for object splits).
+    ``stereo``: also a ``stereo_depth.tiff``, 2 cm deeper with a tenth of its pixels missing."""
     import cv2
 
     from cmacf_viz.data.jacquard import write_jacquard_scene
@@ -31,6 +33,10 @@ def make_box_scenes(root: Path, n: int = 8, size: int = 96, seed: int = 0, objec
         along = np.array([np.cos(np.deg2rad(theta)), np.sin(np.deg2rad(theta))])
         grasps = [[cx + t * along[0], cy + t * along[1], (axis + np.pi / 2) % np.pi - np.pi / 2,
                    width * 1.6, width * 0.8] for t in np.linspace(-0.3, 0.3, 5) * length]
+        stereo_depth = None
+        if stereo:
+            holes = np.random.default_rng([seed, k, 1]).random((size, size)) < 0.1
+            stereo_depth = np.where(holes, np.nan, depth + 0.02).astype(np.float32)
         write_jacquard_scene(root, f"obj{k % objects:02d}", k, rgb=rgb, perfect_depth=depth,
-                             mask=mask > 0, grasps=np.array(grasps))
+                             stereo_depth=stereo_depth, mask=mask > 0, grasps=np.array(grasps))
     return root

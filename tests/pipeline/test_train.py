@@ -125,6 +125,61 @@ def test_a_sample_that_does_not_load_is_skipped(tmp_path: Path) -> None:
     assert list(tds.bad) == [0] and str(bad) in tds.bad[0]
 
 
+def test_a_stereo_share_mixes_the_depth_of_training_examples(tmp_path: Path) -> None:
+    from box_scenes import make_box_scenes
+
+    from cmacf_viz.data.open import open_dataset
+    from cmacf_viz.pipeline.augment import AugmentConfig, GraspTorchDataset
+    from cmacf_viz.pipeline.preprocess import PreprocessConfig
+
+    root = make_box_scenes(tmp_path / "d", n=4, size=64, stereo=True)
+    perfect, stereo = open_dataset(root), open_dataset(root, "jacquard", depth="stereo")
+    pre, still = PreprocessConfig(size=32), AugmentConfig(enabled=False)
+    positions = [0, 1, 2, 3] * 10
+
+    def inputs(ds, **kw):  # noqa: ANN001, ANN003
+        tds = GraspTorchDataset(ds, positions, pre, still, **kw)
+        return tds, [tds[i][0].numpy() for i in range(len(positions))]
+
+    _, only_perfect = inputs(perfect)
+    _, only_stereo = inputs(stereo)
+    assert not np.array_equal(only_perfect[0], only_stereo[0])  # the holes show in the input
+    _, all_alt = inputs(perfect, alt_dataset=stereo, alt_share=1.0)
+    assert all(np.array_equal(a, b) for a, b in zip(all_alt, only_stereo, strict=True))
+    mixed, half = inputs(perfect, alt_dataset=stereo, alt_share=0.5)
+    took = [mixed.uses_alt(i) for i in range(len(positions))]
+    assert 8 <= sum(took) <= 32  # a drawn share, not all or nothing
+    for i, alt in enumerate(took):
+        assert np.array_equal(half[i], (only_stereo if alt else only_perfect)[i])
+    mixed.set_epoch(1)
+    assert [mixed.uses_alt(i) for i in range(len(positions))] != took  # redrawn each epoch
+    # without a share the examples are byte for byte those of the plain dataset
+    _, unused = inputs(perfect, alt_dataset=stereo, alt_share=0.0)
+    assert all(np.array_equal(a, b) for a, b in zip(unused, only_perfect, strict=True))
+
+
+def test_training_with_a_stereo_share_records_it(tmp_path: Path) -> None:
+    from box_scenes import make_box_scenes
+
+    from cmacf_viz.pipeline.train import stereo_reader
+
+    root = make_box_scenes(tmp_path / "d", n=8, size=64, stereo=True)
+    out = tmp_path / "run"
+    train(TrainConfig(data=str(root), out=str(out), epochs=1, stereo_share=0.5, **TINY))
+    _, card = load_checkpoint(out / "grconvnet3")
+    assert card.training_data["stereo_share"] == 0.5
+    with pytest.raises(ValueError, match="cannot resume.*stereo_share"):
+        train(TrainConfig(data=str(root), out=str(out), epochs=2, resume=True, **TINY))
+    with pytest.raises(ValueError, match="stereo share"):
+        TrainConfig(model="ggcnn", data="d", out="o", stereo_share=1.5)
+
+    class CornellLike:
+        format = "cornell"
+
+    with pytest.raises(ValueError, match="needs a Jacquard-format dataset"):
+        stereo_reader(TrainConfig(model="ggcnn", data="c", out="o", stereo_share=0.5), CornellLike(), None)
+
+
 def test_paper_recipe_is_the_default_and_presets_resolve() -> None:
     from cmacf_viz.pipeline.train import PRESETS, preset_values
 

@@ -168,7 +168,7 @@ def manifest(cfg: SynthConfig, scenes: list[dict[str, object]], gripper: Gripper
         "command": (f"cmacf-viz synth OUT --scenes {len(scenes)} --seed {cfg.seed} --size {cfg.size} "
                     f"--clutter {cfg.clutter_label}" + (f" --views {cfg.views}" if cfg.views > 1 else "")
                     + (f" --meshes {cfg.meshes}" if cfg.meshes else "")
-                    + (f" --families {','.join(cfg.families)}" if cfg.families != tuple(FAMILIES) and not cfg.meshes else "")
+                    + (f" --families {','.join(cfg.families)}" if cfg.families != resolve_families(None, cfg.meshes) else "")
                     + (f" {cfg.recipe.cli()}" if not cfg.recipe.is_default else "")),
         "camera": {**camera, "stereo_baseline_range_m": list(STEREO_BASELINE_RANGE_M),
                    "depth": "perfect_depth: camera z in metres; stereo_depth: -1 where invalid"},
