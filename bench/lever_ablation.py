@@ -9,7 +9,8 @@ trained on is read from its card. Every model is evaluated on:
   runs' sets (so every row is also scored on today's recipe and on all levers at once);
 * ``demo``: the bundled 40 scenes; ``real``: the 13 real Jacquard samples (evaluation only:
   nothing here chose a lever, a range or a checkpoint by them; the runs stop by epochs, and
-  each keeps its best *synthetic validation* epoch).
+  each keeps its best *synthetic validation* epoch); ``real stereo``: the same 13 scenes read
+  with their stereo depth (Jacquard's simulated sensor, with its holes) instead of the perfect one.
 
 The depth-centre heuristic is scored on the same sets (its row shows how hard each set is).
 ± is the binomial standard error of the @0.25 figure.
@@ -33,7 +34,7 @@ REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "data" / "jacquard-samples"
 sys.path.insert(0, str(REPO / "model"))
 
-from ship import demo_set, jacquard_set, test_split  # noqa: E402
+from ship_sets import demo_set, jacquard_set, test_split  # noqa: E402
 
 from cmacf_viz.models.checkpoints import ModelCard  # noqa: E402
 from cmacf_viz.pipeline.baseline import DepthCentreBaseline  # noqa: E402
@@ -47,6 +48,13 @@ def recipe_of(card: ModelCard) -> str:
     manifest = json.loads(((data if data.is_absolute() else REPO / data) / "synth.json").read_text())
     rec = manifest.get("recipe") or {}
     on = [f"{k} {v}" for k, v in sorted(rec.items()) if v not in (None, "default", "apart")]
+    families = manifest.get("families") or []
+    if manifest.get("meshes") and families:
+        share = families.count("user") / len(families)
+        on.append(f"{100 * share:.0f} % meshes from {Path(manifest['meshes']).name}")
+    stereo = (card.training_data or {}).get("stereo_share")
+    if stereo:
+        on.append(f"{100 * stereo:.0f} % stereo depth")
     return ", ".join(on) or "today's recipe"
 
 
@@ -84,7 +92,7 @@ def main() -> None:
     cards = {run: ModelCard.from_json(stems[run].with_suffix(".json")) for run in args.runs}
     refs = [test_split(cards[r]) for r in args.runs[:2]]
     shared_sets = {"today test": refs[0], "levers test": refs[1] if len(refs) > 1 else None,
-                   "demo": demo_set(), "real": jacquard_set()}
+                   "demo": demo_set(), "real": jacquard_set(), "real stereo": jacquard_set("stereo")}
     columns = ["own test", *[k for k, v in shared_sets.items() if v is not None]]
 
     def score(model: Any, sets: dict[str, Any]) -> dict[str, dict[str, Any]]:

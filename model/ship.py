@@ -10,9 +10,10 @@ not outlive a machine, is re-shipped from the weights and card model/ already ho
 1. write ``model/<name>.safetensors`` (fp16 storage where fp32 would exceed 10 MB) and
    ``model/<name>.json``;
 2. evaluate the *stored* weights (top-1, raster IoU, thresholds 0.25/0.30/0.35/0.40, 1 thread,
-   batch 8) on the run's held-out synthetic test split, on the bundled demo set (another seed)
-   and on the real Jacquard samples in ``../shared/data`` (cross-domain); the card's
-   ``metrics.accuracy`` is the synthetic test split, ``metrics.evaluations[set]`` all three;
+   batch 8) on the run's held-out synthetic test split, on the all-levers synthetic split
+   (``runs/synthJ1000``, where it was generated), on the bundled demo set (another seed) and on
+   the real Jacquard samples in ``../shared/data`` (cross-domain); the card's
+   ``metrics.accuracy`` is the synthetic test split, ``metrics.evaluations[set]`` all four;
 3. evaluate the non-learned depth-centre baseline on the same sets;
 4. measure CPU latency (Predictor forward timing, batch 1, fp32 and bf16, round-robin in one run);
 5. write docs/models.md's "Shipped models" section (between its markers), the
@@ -46,28 +47,43 @@ sys.path.insert(0, str(REPO))
 
 import torch  # noqa: E402
 
-from cmacf_viz.models.checkpoints import ACCURACY_KEYS, ModelCard, load_checkpoint, save_checkpoint  # noqa: E402
+from cmacf_viz.models.checkpoints import ModelCard, load_checkpoint, save_checkpoint  # noqa: E402
 from cmacf_viz.pipeline.baseline import DepthCentreBaseline  # noqa: E402
-from cmacf_viz.pipeline.evaluate import EvalResult, evaluate  # noqa: E402
+from cmacf_viz.pipeline.evaluate import EvalResult  # noqa: E402
 from cmacf_viz.pipeline.predictor import Predictor  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from official import OFFICIAL, convert_official, sha256  # noqa: E402
+from ship_docs import (  # noqa: E402
+    LABELS,
+    baseline_at_025,
+    card_bars,
+    docs_section,
+    write_docs,
+    write_plots,
+    write_readme,
+)
+from ship_sets import (  # noqa: E402
+    EVAL_BATCH,
+    EVAL_THREADS,
+    SETS,
+    SHARED_DATA,
+    EvalSet,
+    cached_eval,
+    demo_set,
+    eval_entry,
+    jacquard_set,
+    levers_set,
+    rel,
+    synth_summary,
+    test_split,
+)
 
 TRAINED = ("cmacf", "grconvnet3", "ggcnn", "se-resunet", "tf-grasp")
 MODELS = (*TRAINED, *OFFICIAL)
-LABELS = {"cmacf": "CMACF-Net", "grconvnet3": "GR-ConvNet3", "ggcnn": "GG-CNN", "se-resunet": "SE-ResUNet",
-          "tf-grasp": "TF-Grasp", "grconvnet3-cornell": "GR-ConvNet3 (official, Cornell)",
-          "ggcnn-cornell": "GG-CNN (official, Cornell)", "ggcnn2-cornell": "GG-CNN2 (official, Cornell)",
-          "depth-centre": "depth-centre baseline"}
 SIZE_LIMIT = 10_000_000  # bytes: the issue's 10 MB per checkpoint
-EVAL_BATCH = 8
-EVAL_THREADS = 1
-SETS = ("synthetic-test", "demo", "jacquard-samples")
-SHARED_DATA = Path(os.environ.get("CMACF_SHARED_DATA", REPO.parent / "shared" / "data"))
-MARK_START, MARK_END = "<!-- shipped_models:start -->", "<!-- shipped_models:end -->"
-CMACF_BAR, MARGIN_BAR = 0.85, 0.20
 CODE_SHA = ""  # set in main()
+ABSENT = {"jacquard-samples": str(SHARED_DATA / "jacquard-samples"), "synthetic-levers": "runs/synthJ1000"}
 
 
 # -- small helpers ------------------------------------------------------------------------------
@@ -84,18 +100,6 @@ def code_sha() -> str:
         h.update(f.relative_to(REPO).as_posix().encode())
         h.update(f.read_bytes())
     return h.hexdigest()[:16]
-
-
-def rel(path: Path | str) -> str:
-    p = Path(path).resolve()
-    try:
-        return p.relative_to(REPO).as_posix()
-    except ValueError:
-        return os.path.relpath(p, REPO)
-
-
-def pct(v: float | None) -> str:
-    return "–" if v is None else f"{100 * v:.1f}"
 
 
 # -- the source run -----------------------------------------------------------------------------
@@ -160,92 +164,6 @@ def snapshot(run_dir: Path, name: str, into: Path) -> Path | None:
             return into / name
         time.sleep(2.0)
     raise RuntimeError(f"{run_dir}: checkpoint kept changing while it was copied")
-
-
-# -- data sets ----------------------------------------------------------------------------------
-@dataclass
-class EvalSet:
-    key: str
-    dataset: Any
-    indices: list[int] | None
-    doc: dict[str, Any] = field(default_factory=dict)
-
-
-def synth_summary(manifest: dict[str, Any], path: str) -> dict[str, Any]:
-    """The generator manifest without its per-scene list (which is hashed instead)."""
-    keep = ("generator", "version", "seed", "scenes", "views", "size", "clutter", "families", "meshes")
-    out = {k: manifest.get(k) for k in keep}
-    out["command"] = str(manifest.get("command", "")).replace(" OUT ", f" {path} ")
-    scenes = manifest.get("scene_list") or []
-    out["scene_list_sha256"] = hashlib.sha256(json.dumps(scenes, sort_keys=True).encode()).hexdigest()[:16]
-    out["grasps_per_view"] = manifest.get("grasps_per_view")
-    return out
-
-
-def test_split(card: ModelCard) -> EvalSet:
-    """The run's held-out test split, rebuilt from the card and checked against its id hash."""
-    from cmacf_viz.data.open import open_dataset
-    from cmacf_viz.pipeline.splitting import SplitSpec, select_split
-
-    td = card.training_data
-    data_path = Path(td["data"]["path"])
-    if not data_path.is_absolute():
-        data_path = REPO / data_path
-    ds = open_dataset(data_path)
-    sp = td["split"]
-    spec = SplitSpec(kind=sp["kind"], test_fraction=sp["test_fraction"], folds=sp.get("folds"),
-                     fold=sp.get("fold"), seed=sp["seed"])
-    split = select_split(ds, spec)
-    got = split.describe()["test_ids_sha256"]
-    if got != sp["test_ids_sha256"]:
-        raise RuntimeError(f"{data_path}: test split {got} differs from the card's {sp['test_ids_sha256']}")
-    synth = td["data"].get("synth", {})
-    return EvalSet("synthetic-test", ds, split.test, {
-        "data": f"{rel(data_path)} test split ({spec.kind}-wise, {spec.test_fraction:.0%}, seed {spec.seed}; "
-                f"generator seed {synth.get('seed')})",
-        "test_ids_sha256": got})
-
-
-def demo_set() -> EvalSet:
-    from cmacf_viz.data.jacquard import JacquardDataset
-    from cmacf_viz.data.synth import demo_path
-
-    root = demo_path()
-    seed = json.loads((root / "synth.json").read_text())["seed"]
-    return EvalSet("demo", JacquardDataset(root), None, {"data": f"cmacf_viz/demo (seed {seed})"})
-
-
-def jacquard_set() -> EvalSet | None:
-    from cmacf_viz.data.jacquard import JacquardDataset
-
-    root = SHARED_DATA / "jacquard-samples"
-    if not root.is_dir():
-        return None
-    return EvalSet("jacquard-samples", JacquardDataset(root), None, {
-        "data": "../shared/data/jacquard-samples (real Jacquard, perfect depth; cross-domain)"})
-
-
-# -- evaluation with a cache --------------------------------------------------------------------
-def cached_eval(predictor: Any, es: EvalSet, cache: Path, key: dict[str, Any], force: bool) -> EvalResult:
-    """Evaluate, or read back the result of the same weights/settings from ``cache``."""
-    from cmacf_viz.pipeline.report import load_result, write_per_sample_csv, write_summary
-
-    stamp = cache / "key.json"
-    if not force and stamp.is_file() and json.loads(stamp.read_text()) == key and (cache / "per_sample.csv").is_file():
-        return load_result(cache)
-    torch.set_num_threads(EVAL_THREADS)
-    res = evaluate(predictor, es.dataset, es.indices, iou_mode="raster", top_n=1, batch_size=EVAL_BATCH)
-    if res.extra.get("skipped"):
-        raise RuntimeError(f"{es.key}: samples skipped during evaluation: {res.extra['skipped']}")
-    write_summary(res, cache)
-    write_per_sample_csv(res, cache / "per_sample.csv")
-    stamp.write_text(json.dumps(key, indent=1))
-    return res
-
-
-def eval_entry(res: EvalResult, es: EvalSet) -> dict[str, Any]:
-    return {"accuracy": res.accuracy_dict(), "samples": res.samples, **es.doc, "iou_mode": res.iou_mode,
-            "top_n": res.top_n, "batch_size": EVAL_BATCH, "threads": EVAL_THREADS}
 
 
 # -- one model ----------------------------------------------------------------------------------
@@ -419,7 +337,7 @@ def ship_model(name: str, args: argparse.Namespace, sets: dict[str, EvalSet | No
     for key in SETS:
         es = sets.get(key)
         if es is None:
-            evaluations[key] = {"accuracy": None, "note": f"not evaluated: {SHARED_DATA / key} absent"}
+            evaluations[key] = {"accuracy": None, "note": f"not evaluated: {ABSENT.get(key, key)} absent"}
             continue
         t0 = time.perf_counter()
         res = cached_eval(predictor, es, args.cache / name / key,
@@ -494,193 +412,6 @@ def _cpu() -> str:
 
 
 # -- docs ---------------------------------------------------------------------------------------
-def _acc_cell(res: EvalResult | None) -> str:
-    if res is None:
-        return "–"
-    a = res.accuracy_dict()
-    return " / ".join(pct(a[k]) for k in ACCURACY_KEYS)
-
-
-def docs_section(shipped: list[Shipped], missing: list[str], base: dict[str, EvalResult],
-                 lat: dict[str, Any]) -> str:
-    ms = lat.get("median_ms", {})
-    lines = [MARK_START,
-             "Run `.venv/bin/python model/ship.py` to regenerate. "
-             f"Written by `model/ship.py` on {dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M UTC')}. "
-             "Accuracy: top-1 grasp, raster IoU (GR-ConvNet's), angle < 30°, at Jaccard thresholds "
-             "0.25 / 0.30 / 0.35 / 0.40, in %, of the *stored* weights. Sets: **synthetic test** = the "
-             "held-out 10 % image-wise split (seed 123) of the 2,000 training scenes (generator seed 1); "
-             "**demo** = the bundled 40-scene set (generator seed 2024); **real** = the "
-             f"{len(base['jacquard-samples'].rows) if 'jacquard-samples' in base else 0} real Jacquard scenes "
-             "in `../shared/data/jacquard-samples` (cross-domain: nothing real was trained on).", ""]
-    lines += ["| model | params | input | weights | file | training | CPU fp32 ms | CPU bf16 ms |",
-              "|---|---:|---|---|---:|---|---:|---:|"]
-    for s in shipped:
-        td = s.card.training_data
-        if s.name in OFFICIAL:
-            lines.append(f"| {s.name} | {s.params:,} | {s.card.input_size}² {s.card.modality} | {s.storage} | "
-                         f"{s.file_bytes / 1e6:.2f} MB | official weights, Cornell (not trained by us) | "
-                         f"{ms.get(f'{s.name}/fp32', float('nan')):.0f} | {ms.get(f'{s.name}/bf16', float('nan')):.0f} |")
-            continue
-        train = (f"{td['epochs_completed_at_ship']} of {td['epochs_planned']} planned ep (best {td['best_epoch']}), "
-                 f"{td['time_s'] / 3600:.1f} h"
-                 + (" (stopped early)" if td.get("stopped_early") else "")
-                 + ("" if s.status.finished else " **(partial)**"))
-        lines.append(f"| {s.name} | {s.params:,} | {s.card.input_size}² {s.card.modality} | {s.storage} | "
-                     f"{s.file_bytes / 1e6:.2f} MB | {train} | {ms.get(f'{s.name}/fp32', float('nan')):.0f} | "
-                     f"{ms.get(f'{s.name}/bf16', float('nan')):.0f} |")
-    if "depth-centre/fp32" in ms:
-        lines.append(f"| depth-centre (baseline) | 0 | full image, depth | – | – | none (numpy) | "
-                     f"{ms['depth-centre/fp32']:.0f} (whole predict) | – |")
-    for n in missing:
-        lines.append(f"| {n} | – | – | – | – | no checkpoint yet: not shipped | – | – |")
-    lines += ["", f"Latency: Predictor forward timing, batch 1, one demo scene at each model's input size, "
-                  f"median of {lat.get('rounds')} round-robin rounds, {lat.get('threads')} threads "
-                  f"(OMP_WAIT_POLICY=PASSIVE), {lat.get('cpu')}, torch {lat.get('torch')}, "
-                  f"{lat.get('date')}, load average {lat.get('load_average_start')} → "
-                  f"{lat.get('load_average_end')} (trainings and other users share the CPU: absolute times "
-                  "drift, compare within the column).", ""]
-    n = {k: (r.samples if r else 0) for k, r in base.items()}
-    lines += [f"| model | synthetic test (n={n.get('synthetic-test', 0)}) | demo (n={n.get('demo', 0)}) | "
-              f"real Jacquard (n={n.get('jacquard-samples', 0)}) | margin over baseline @0.25 (test / demo / real) |",
-              "|---|---|---|---|---|"]
-    b25 = baseline_at_025(base)
-    for s in shipped:
-        margin = " / ".join(
-            (f"{100 * (s.results[k].accuracy_dict()['0.25'] - b25[k]):+.1f}" if k in s.results and k in b25 else "–")
-            for k in SETS)
-        lines.append(f"| {s.name}{'' if s.status.finished else ' (partial)'} | {_acc_cell(s.results.get('synthetic-test'))} | "
-                     f"{_acc_cell(s.results.get('demo'))} | {_acc_cell(s.results.get('jacquard-samples'))} | {margin} |")
-    lines.append(f"| depth-centre (baseline) | {_acc_cell(base.get('synthetic-test'))} | {_acc_cell(base.get('demo'))} | "
-                 f"{_acc_cell(base.get('jacquard-samples'))} | – |")
-    bp = DepthCentreBaseline().params
-    lines += ["", *bars(shipped, missing, b25), "",
-              f"The baseline (`cmacf_viz/pipeline/baseline.py`, `depth-centre`) uses no learning: it fits the "
-              "table plane to the depth image, takes the largest object blob, and closes the jaws across its "
-              f"minor principal axis at its centroid (opening = extent × {1 + bp.margin:g} + {bp.margin_px:g} px, "
-              f"jaw = {bp.jaw_fraction:g} × opening; these constants were chosen on 116 scenes of the *training* "
-              "split). On these scenes, one to three primitives or tools on a plain table, that is a strong "
-              "guess.", "",
-              "![accuracy vs threshold, synthetic test split](img/models-accuracy.png)", "",
-              "Same curves on the demo set: [img/models-accuracy-demo.png](img/models-accuracy-demo.png); "
-              "on the real Jacquard samples: [img/models-accuracy-real.png](img/models-accuracy-real.png).",
-              MARK_END]
-    return "\n".join(lines)
-
-
-def bars(shipped: list[Shipped], missing: list[str], b25: dict[str, float]) -> list[str]:
-    out = ["Quality bars (synthetic test split, IoU > 0.25):", ""]
-    by = {s.name: s for s in shipped}
-    if "cmacf" in by:
-        a = by["cmacf"].results["synthetic-test"].accuracy_dict()["0.25"]
-        out.append(f"- CMACF-Net ≥ 85 %: {pct(a)} % → **{'holds' if a >= CMACF_BAR else f'misses by {100 * (CMACF_BAR - a):.1f} points'}**"
-                   + ("" if by["cmacf"].status.finished else " (partial run)"))
-    else:
-        out.append("- CMACF-Net ≥ 85 %: not shipped yet")
-    if "synthetic-test" in b25:
-        need = b25["synthetic-test"] + MARGIN_BAR
-        for s in shipped:
-            a = s.results["synthetic-test"].accuracy_dict()["0.25"]
-            verdict = "holds" if a >= need - 1e-9 else f"misses by {100 * (need - a):.1f} points"
-            out.append(f"- {s.name} ≥ baseline + 20 = {100 * need:.1f} %: {pct(a)} % → **{verdict}**")
-    out += [f"- {n}: no checkpoint, not judged" for n in missing]
-    return out
-
-
-def baseline_at_025(base: dict[str, EvalResult]) -> dict[str, float]:
-    """The baseline's accuracy at IoU 0.25 per evaluation set (what both bars are judged on)."""
-    return {k: r.accuracy_dict()["0.25"] for k, r in base.items()}
-
-
-def card_bars(s: Shipped, b25: dict[str, float]) -> dict[str, object]:
-    """The two quality bars on the synthetic test split at IoU 0.25, as the card states them."""
-    a = s.results["synthetic-test"].accuracy_dict()["0.25"]
-    out: dict[str, object] = {"split": "synthetic-test", "threshold": "0.25", "accuracy": a}
-    if s.name == "cmacf":
-        out["cmacf_bar"] = {"needed": CMACF_BAR, "holds": a >= CMACF_BAR,
-                            "miss_points": round(max(0.0, 100 * (CMACF_BAR - a)), 1)}
-    if "synthetic-test" in b25:
-        need = b25["synthetic-test"] + MARGIN_BAR
-        out["baseline_bar"] = {"baseline": "depth-centre", "baseline_accuracy": b25["synthetic-test"],
-                               "needed": round(need, 4), "holds": a >= need - 1e-9,
-                               "miss_points": round(max(0.0, 100 * (need - a)), 1)}
-    return out
-
-
-def write_docs(section: str, path: Path) -> None:
-    text = path.read_text() if path.is_file() else "# Model zoo\n"
-    if MARK_START in text and MARK_END in text:
-        pre, rest = text.split(MARK_START, 1)
-        _, post = rest.split(MARK_END, 1)
-        text = pre + section + post
-    else:
-        text = text.rstrip("\n") + "\n\n## Shipped models\n\n" + section + "\n"
-    path.write_text(text)
-
-
-def write_plots(shipped: list[Shipped], base: dict[str, EvalResult], img: Path) -> None:
-    from cmacf_viz.pipeline.plots import plot_accuracy_vs_threshold
-
-    for key, fname, title in (("synthetic-test", "models-accuracy.png", "Shipped models, synthetic test split"),
-                              ("demo", "models-accuracy-demo.png", "Shipped models, bundled demo set"),
-                              ("jacquard-samples", "models-accuracy-real.png", "Shipped models, real Jacquard samples")):
-        res = {LABELS[s.name] + ("" if s.status.finished else " (partial)"): s.results[key]
-               for s in shipped if key in s.results}
-        if key in base:
-            res[LABELS["depth-centre"]] = base[key]
-        if res:
-            plot_accuracy_vs_threshold(res, img / fname, title=title)
-
-
-README_HEAD = """# Shipped checkpoints
-
-One checkpoint per model, in our format: `<name>.safetensors` (weights only: loading never
-unpickles) + `<name>.json` (the model card: architecture config, input size and preprocessing,
-normalisation, how it was trained, accuracies). `Predictor.load("<name>")` (and `cmacf-viz serve`
-/ `predict` / `eval` without `--checkpoint`) picks them up from here.
-
-How they were made (all on this repository's CPU machine, nothing downloaded):
-
-1. data: `cmacf-viz synth runs/synth2000 --scenes 2000 --seed 1 --size 240 --clutter 1-3`
-   (generator `cmacf_viz.data.synth`, version and per-scene list hash in each card);
-2. training: `model/train.sh` (the exact `cmacf-viz train` command line of each model is in its
-   card under `training_data.command`): image-wise split 80 / 10 / 10 % (train / val / test,
-   seed 123), Adam 1e-3, Smooth-L1 on the four maps, best epoch by validation accuracy at 0.25;
-   reduced sizes for this CPU: 112-224 px inputs, SE-ResUNet `base_width=16`, TF-Grasp
-   `embed_dim=32`;
-3. shipping: `.venv/bin/python model/ship.py` copies each run's best checkpoint here (fp16
-   storage where fp32 would exceed 10 MB), evaluates the stored weights on the synthetic test
-   split, the bundled demo set and the real Jacquard samples, and writes the cards' `metrics`
-   (`accuracy` = synthetic test, keyed "0.25" / "0.30" / "0.35" / "0.40"; `evaluations` per set),
-   docs/models.md's "Shipped models" table and this file's table.
-
-`tests/models/test_shipped.py` checks each file (≤ 10 MB, safetensors, card keys) and that the
-weights reproduce their card's demo accuracy.
-"""
-
-
-def write_readme(shipped: list[Shipped], missing: list[str], base: dict[str, EvalResult], path: Path) -> None:
-    lines = [README_HEAD, "| file | model | weights | size | training state | test @0.25 | demo @0.25 | real @0.25 |",
-             "|---|---|---|---:|---|---:|---:|---:|"]
-    for s in shipped:
-        ev = s.card.metrics["evaluations"]
-        a = [ev.get(k, {}).get("accuracy") for k in SETS]
-        td = s.card.training_data
-        if s.name in OFFICIAL:
-            lines.append(f"| `{s.name}.safetensors` | {LABELS[s.name]} | {s.storage} | {s.file_bytes / 1e6:.2f} MB | "
-                         "as published, see NOTICE | " + " | ".join(pct(x["0.25"]) if x else "–" for x in a) + " |")
-            continue
-        state = (f"{'stopped early' if td.get('stopped_early') else 'complete'}: {td['epochs_completed_at_ship']} "
-                 f"of {td['epochs_planned']} planned epochs, best epoch {td['best_epoch']}" if s.status.finished else
-                 f"**partial**: best after epoch {td['epochs_at_checkpoint']} of {td['epochs_planned']}")
-        lines.append(f"| `{s.name}.safetensors` | {LABELS[s.name]} | {s.storage} | {s.file_bytes / 1e6:.2f} MB | {state} | "
-                     + " | ".join(pct(x["0.25"]) if x else "–" for x in a) + " |")
-    lines += [f"| – | {LABELS[n]} | – | – | not trained yet: no checkpoint | – | – | – |" for n in missing]
-    lines.append("| – | depth-centre baseline (`cmacf_viz/pipeline/baseline.py`, no weights) | – | – | not learned | "
-                 + " | ".join(pct(base[k].accuracy_dict()["0.25"]) if k in base else "–" for k in SETS) + " |")
-    path.write_text("\n".join(lines) + "\n\nFull table, latency and plots: docs/models.md, \"Shipped models\".\n")
-
-
 # -- main ---------------------------------------------------------------------------------------
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -703,7 +434,8 @@ def main(argv: list[str] | None = None) -> int:
     global CODE_SHA
     CODE_SHA = code_sha()
     t0 = time.perf_counter()
-    sets: dict[str, EvalSet | None] = {"demo": demo_set(), "jacquard-samples": jacquard_set()}
+    sets: dict[str, EvalSet | None] = {"demo": demo_set(), "jacquard-samples": jacquard_set(),
+                                       "synthetic-levers": levers_set()}
     # The official models and the baseline are judged on CMACF-Net's held-out synthetic split.
     cmacf_card = args.model_dir / "cmacf.json"
     sets["synthetic-test"] = test_split(ModelCard.from_json(cmacf_card)) if cmacf_card.is_file() else None

@@ -41,6 +41,15 @@ if [[ "${CONTINUE:-0}" == 1 ]]; then
   run 1 10 ggcnn 120 20 --init model/ggcnn.safetensors
   run 1 10 grconvnet3 112 20 --init model/grconvnet3.safetensors
 fi
+# Session 6 (2026-12-17 afternoon; CONTINUE2=1): GG-CNN resumed from its 10-epoch state to 20, and
+# SE-ResUNet warm-started from its 1-epoch weights, both niced below the lever runs and with the
+# decoded samples cached; SE-ResUNet was cut at the session's deadline and finalised.
+if [[ "${CONTINUE2:-0}" == 1 ]]; then
+  OUT=${OUT2:-runs/train2}
+  common+=(--cache)
+  run 1 15 ggcnn 120 20 --init model/ggcnn.safetensors
+  run 1 15 se-resunet 112 20 --init model/se-resunet.safetensors --config base_width=16
+fi
 # Lever ablation (2026-12-17; ABLATION=1, issue 13): 1000-scene sets, generator seed 11, one
 # lever each, GG-CNN from scratch, 6 epochs, cached decoded samples; scored by
 # bench/lever_ablation.py (see docs/data.md).
@@ -71,4 +80,24 @@ if [[ "${ABLATION:-0}" == 1 ]]; then
       --size 112 --init model/cmacf.safetensors --preset cpu-fast --epochs 22 --batch-size 8 --workers 0 \
       --no-progress --seed 123 --resume --cache >>"$OUT/cmacf-$set.log" 2>&1
   done
+fi
+# More levers (2026-12-17 afternoon; LEVERS2=1): more object shapes (pybullet's 1,000 random
+# objects, zlib licence, from the registry's `pybullet` wheel: `pip install pybullet==3.2.7`, used
+# only here; half of the draws), stereo depth for half the training examples, and every lever at
+# once; the 228-px run above resumed to its 6 epochs. Same seed, size, budget and network.
+if [[ "${LEVERS2:-0}" == 1 ]]; then
+  MESH=$(.venv/bin/python -c "import pybullet_data, os; print(os.path.join(pybullet_data.getDataPath(), 'random_urdfs'))")
+  FAMS=box,cylinder,sphere,capsule,torus,cone,polygon,letter,mug,tool,user,user,user,user,user,user,user,user,user,user
+  synth() { local out=$1; shift; [ -f "$out/synth.json" ] || "$CLI" synth "$out" --scenes 1000 --seed 11 \
+    --size 240 --clutter 1-3 --workers 1 --quiet "$@"; }
+  synth runs/synthM1000 --meshes "$MESH" --families "$FAMS"
+  synth runs/synthA1000 --meshes "$MESH" --families "$FAMS" --label-rule jacquard --camera jacquard --placement touching
+  OUT=runs/ablation
+  lever() { local name=$1 set=$2; shift 2
+    OMP_NUM_THREADS=1 nice -n 10 "$CLI" train --model ggcnn --name ggcnn --out "$OUT/$name" --size 120 --epochs 6 \
+      --data "runs/synth${set}1000" --preset cpu-fast --batch-size 8 --workers 0 --no-progress --seed 123 --resume \
+      --cache "$@" >>"$OUT/$name.log" 2>&1; }
+  lever M M
+  lever S D --stereo-share 0.5
+  lever A A --stereo-share 0.5
 fi
