@@ -100,4 +100,7 @@ if [[ "${LEVERS2:-0}" == 1 ]]; then
   lever M M
   lever S D --stereo-share 0.5
   lever A A --stereo-share 0.5
+  OMP_NUM_THREADS=1 nice -n 10 "$CLI" train --model cmacf --out "$OUT/cmacf-A" --data runs/synthA1000 --size 112 \
+    --init model/cmacf.safetensors --preset cpu-fast --epochs 22 --batch-size 8 --workers 0 --no-progress --seed 123 \
+    --resume --cache --stereo-share 0.5 >>"$OUT/cmacf-A.log" 2>&1
 fi
