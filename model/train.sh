@@ -43,12 +43,16 @@ if [[ "${CONTINUE:-0}" == 1 ]]; then
 fi
 # Session 6 (2026-12-17 afternoon; CONTINUE2=1): GG-CNN resumed from its 10-epoch state to 20, and
 # SE-ResUNet warm-started from its 1-epoch weights, both niced below the lever runs and with the
-# decoded samples cached; SE-ResUNet was cut at the session's deadline and finalised.
+# decoded samples cached; then GR-ConvNet3 resumed from its 7-epoch state; the runs still going
+# at the session's deadline were cut and finalised with `--epochs <completed>`.
 if [[ "${CONTINUE2:-0}" == 1 ]]; then
   OUT=${OUT2:-runs/train2}
   common+=(--cache)
-  run 1 15 ggcnn 120 20 --init model/ggcnn.safetensors
-  run 1 15 se-resunet 112 20 --init model/se-resunet.safetensors --config base_width=16
+  run 1 15 ggcnn 120 20 --init model/ggcnn.safetensors &
+  run 1 15 se-resunet 112 20 --init model/se-resunet.safetensors --config base_width=16 &
+  wait %1
+  run 1 10 grconvnet3 112 20 --init model/grconvnet3.safetensors  # resumes its 7-epoch state
+  wait
 fi
 # Lever ablation (2026-12-17; ABLATION=1, issue 13): 1000-scene sets, generator seed 11, one
 # lever each, GG-CNN from scratch, 6 epochs, cached decoded samples; scored by
@@ -103,4 +107,10 @@ if [[ "${LEVERS2:-0}" == 1 ]]; then
   OMP_NUM_THREADS=1 nice -n 10 "$CLI" train --model cmacf --out "$OUT/cmacf-A" --data runs/synthA1000 --size 112 \
     --init model/cmacf.safetensors --preset cpu-fast --epochs 22 --batch-size 8 --workers 0 --no-progress --seed 123 \
     --resume --cache --stereo-share 0.5 >>"$OUT/cmacf-A.log" 2>&1
+  # the combination chosen on synthetic figures only (docs/data.md): camera, labels, meshes
+  synth runs/synthB1000 --meshes "$MESH" --families "$FAMS" --label-rule jacquard --camera jacquard
+  lever B B
+  OMP_NUM_THREADS=1 nice -n 10 "$CLI" train --model cmacf --out "$OUT/cmacf-B" --data runs/synthB1000 --size 112 \
+    --init model/cmacf.safetensors --preset cpu-fast --epochs 22 --batch-size 8 --workers 0 --no-progress --seed 123 \
+    --resume --cache >>"$OUT/cmacf-B.log" 2>&1
 fi
