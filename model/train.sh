@@ -43,7 +43,8 @@ if [[ "${CONTINUE:-0}" == 1 ]]; then
 fi
 # Session 6 (2026-12-17 afternoon; CONTINUE2=1): GG-CNN resumed from its 10-epoch state to 20, and
 # SE-ResUNet warm-started from its 1-epoch weights, both niced below the lever runs and with the
-# decoded samples cached; then GR-ConvNet3 resumed from its 7-epoch state; the runs still going
+# decoded samples cached; then GR-ConvNet3 resumed from its 7-epoch state and TF-Grasp was
+# warm-started from its 1-epoch weights; the runs still going
 # at the session's deadline were cut and finalised with `--epochs <completed>`.
 if [[ "${CONTINUE2:-0}" == 1 ]]; then
   OUT=${OUT2:-runs/train2}
@@ -51,7 +52,8 @@ if [[ "${CONTINUE2:-0}" == 1 ]]; then
   run 1 15 ggcnn 120 20 --init model/ggcnn.safetensors &
   run 1 15 se-resunet 112 20 --init model/se-resunet.safetensors --config base_width=16 &
   wait %1
-  run 1 10 grconvnet3 112 20 --init model/grconvnet3.safetensors  # resumes its 7-epoch state
+  run 1 10 grconvnet3 112 20 --init model/grconvnet3.safetensors &  # resumes its 7-epoch state
+  run 1 10 tf-grasp 224 20 --init model/tf-grasp.safetensors --config embed_dim=32 &
   wait
 fi
 # Lever ablation (2026-12-17; ABLATION=1, issue 13): 1000-scene sets, generator seed 11, one
