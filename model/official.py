@@ -76,14 +76,9 @@ OFFICIAL: dict[str, OfficialSource] = {
 }
 
 
-def sha256(path: Path) -> str:
-    """Hex sha256 of a file's bytes (model/ship.py uses it too)."""
-    return file_sha256(path)
-
-
 def provenance(src: OfficialSource, path: Path) -> dict[str, Any]:
     return {"official": True, "repository": src.repository, "upstream_file": src.upstream_path,
-            "file_sha256": sha256(path), "trained_on": src.trained_on, "paper": src.paper,
+            "file_sha256": file_sha256(path), "trained_on": src.trained_on, "paper": src.paper,
             "licence": BSD3, "copyright": src.copyright, "notice": "model/NOTICE",
             "storage": "fp32"}
 

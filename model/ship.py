@@ -47,13 +47,13 @@ sys.path.insert(0, str(REPO))
 
 import torch  # noqa: E402
 
-from cmacf_viz.models.checkpoints import ModelCard, load_checkpoint, save_checkpoint  # noqa: E402
+from cmacf_viz.models.checkpoints import ModelCard, file_sha256, load_checkpoint, save_checkpoint  # noqa: E402
 from cmacf_viz.pipeline.baseline import DepthCentreBaseline  # noqa: E402
 from cmacf_viz.pipeline.evaluate import EvalResult  # noqa: E402
 from cmacf_viz.pipeline.predictor import Predictor  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from official import OFFICIAL, convert_official, sha256  # noqa: E402
+from official import OFFICIAL, convert_official  # noqa: E402
 from ship_docs import (  # noqa: E402
     LABELS,
     baseline_at_025,
@@ -66,6 +66,7 @@ from ship_docs import (  # noqa: E402
 from ship_sets import (  # noqa: E402
     EVAL_BATCH,
     EVAL_THREADS,
+    LEVERS_DATA,
     SETS,
     SHARED_DATA,
     EvalSet,
@@ -83,7 +84,7 @@ TRAINED = ("cmacf", "grconvnet3", "ggcnn", "se-resunet", "tf-grasp")
 MODELS = (*TRAINED, *OFFICIAL)
 SIZE_LIMIT = 10_000_000  # bytes: the 10 MB per checkpoint
 CODE_SHA = ""  # set in main()
-ABSENT = {"jacquard-samples": str(SHARED_DATA / "jacquard-samples"), "synthetic-levers": "runs/synthJ1000"}
+ABSENT = {"jacquard-samples": str(SHARED_DATA / "jacquard-samples"), "synthetic-levers": rel(LEVERS_DATA)}
 
 
 # -- small helpers ------------------------------------------------------------------------------
@@ -272,7 +273,7 @@ def ship_from_run(name: str, args: argparse.Namespace) -> ShipSource | None:
         snap = snapshot(run_dir, name, Path(tmp))
         if snap is None:
             return None
-        source_sha = sha256(snap.with_suffix(".safetensors"))
+        source_sha = file_sha256(snap.with_suffix(".safetensors"))
         model, card = load_checkpoint(snap)
     params = sum(p.numel() for p in model.parameters())  # before any inference-time BN folding
     shipped_card = out_stem.with_suffix(".json")
@@ -328,7 +329,7 @@ def ship_model(name: str, args: argparse.Namespace, sets: dict[str, EvalSet | No
     file_bytes = weights.stat().st_size
     if file_bytes > SIZE_LIMIT:
         raise RuntimeError(f"{weights}: {file_bytes} bytes > {SIZE_LIMIT}")
-    weights_sha = sha256(weights)
+    weights_sha = file_sha256(weights)
     predictor = Predictor.load(new_card.model, out_stem)  # the stored weights, as a user gets them
     if name not in OFFICIAL:  # an official model has no split of ours: it gets CMACF-Net's test split
         sets = {**sets, "synthetic-test": test_split(new_card)}

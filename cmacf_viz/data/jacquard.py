@@ -11,6 +11,7 @@ works too).
 
 from __future__ import annotations
 
+import copy
 import re
 from collections.abc import Iterator, Mapping
 from pathlib import Path
@@ -61,16 +62,20 @@ def is_jacquard_name(name: str) -> bool:
     return FILE_RE.match(name) is not None
 
 
+def _checked_depth(depth: str) -> str:
+    if depth not in ("perfect", "stereo"):
+        raise ValueError(f"depth must be 'perfect' or 'stereo', not {depth!r}")
+    return depth
+
+
 class JacquardDataset(DatasetBase):
     """Jacquard scenes under ``root``, ordered by object hash then view number."""
 
     format = "jacquard"
 
     def __init__(self, root: str | Path, depth: str = "perfect") -> None:
-        if depth not in ("perfect", "stereo"):
-            raise ValueError(f"depth must be 'perfect' or 'stereo', not {depth!r}")
         super().__init__(root)
-        self.depth = depth
+        self.depth = _checked_depth(depth)
         scenes: dict[tuple[str, str, int, str], FolderFiles] = {}
         # One scandir per folder, symlinked folders followed (walk.py); no stat per file, and a
         # file's Path made only when asked for (275,000 Paths took ~2 s at 55,000 scenes).
@@ -88,6 +93,12 @@ class JacquardDataset(DatasetBase):
         for (obj, _parent, _view, view_s), files in sorted(scenes.items()):
             self.records.append(Record(f"{view_s}_{obj}", files, obj,  # type: ignore[arg-type]
                                        files.folder / f"{view_s}_{obj}_grasps.txt", "jacquard"))
+
+    def with_depth(self, depth: str) -> JacquardDataset:
+        """The same scenes read with the other depth file, without scanning the folders again."""
+        out = copy.copy(self)
+        out.depth = _checked_depth(depth)
+        return out
 
     def _load(self, record: Record) -> Sample:
         files = record.files

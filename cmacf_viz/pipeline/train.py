@@ -243,17 +243,14 @@ def warm_start(model: torch.nn.Module, cfg: TrainConfig) -> dict[str, Any]:
             "command": (card.training_data or {}).get("command")}
 
 
-def stereo_reader(cfg: TrainConfig, dataset: Any, open_dataset: Any) -> Any:
+def stereo_reader(cfg: TrainConfig, dataset: Any) -> Any:
     """The same scenes read with Jacquard's stereo depth, for ``stereo_share`` (None without)."""
     if cfg.stereo_share <= 0:
         return None
     if getattr(dataset, "format", "") != "jacquard":
         raise ValueError(f"{cfg.data}: a stereo share needs a Jacquard-format dataset (its stereo_depth.tiff), "
                          f"not {getattr(dataset, 'format', 'this format')}")
-    stereo = open_dataset(cfg.data, "jacquard", depth="stereo")
-    if stereo.ids != dataset.ids:
-        raise ValueError(f"{cfg.data}: the stereo-depth reader lists other scenes than the dataset")
-    return stereo
+    return dataset.with_depth("stereo")
 
 
 def _expand(indices: list[int], needed: int) -> list[int]:
@@ -328,7 +325,7 @@ def _train(cfg: TrainConfig, ctx: DistContext, open_dataset: Any, create_model: 
         train_idx = _expand(train_idx, steps * per_rank * ctx.world_size)
     aug = AugmentConfig(enabled=cfg.augment, zoom_min=cfg.zoom_min)
     tds = GraspTorchDataset(dataset, train_idx, pre, aug, seed=cfg.seed, width_scale=cfg.width_scale,
-                            cache=cfg.cache, alt_dataset=stereo_reader(cfg, dataset, open_dataset),
+                            cache=cfg.cache, alt_dataset=stereo_reader(cfg, dataset),
                             alt_share=cfg.stereo_share)
     sampler = DistributedSampler(tds, num_replicas=ctx.world_size, rank=ctx.rank, shuffle=True,
                                  seed=cfg.seed, drop_last=False)

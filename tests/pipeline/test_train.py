@@ -134,6 +134,9 @@ def test_a_stereo_share_mixes_the_depth_of_training_examples(tmp_path: Path) -> 
 
     root = make_box_scenes(tmp_path / "d", n=4, size=64, stereo=True)
     perfect, stereo = open_dataset(root), open_dataset(root, "jacquard", depth="stereo")
+    switched = perfect.with_depth("stereo")  # the same records, no second scan
+    assert switched.ids == stereo.ids and perfect.depth == "perfect"
+    assert np.array_equal(switched.load(0).depth, stereo.load(0).depth, equal_nan=True)
     pre, still = PreprocessConfig(size=32), AugmentConfig(enabled=False)
     positions = [0, 1, 2, 3] * 10
 
@@ -177,7 +180,7 @@ def test_training_with_a_stereo_share_records_it(tmp_path: Path) -> None:
         format = "cornell"
 
     with pytest.raises(ValueError, match="needs a Jacquard-format dataset"):
-        stereo_reader(TrainConfig(model="ggcnn", data="c", out="o", stereo_share=0.5), CornellLike(), None)
+        stereo_reader(TrainConfig(model="ggcnn", data="c", out="o", stereo_share=0.5), CornellLike())
 
 
 def test_paper_recipe_is_the_default_and_presets_resolve() -> None:
