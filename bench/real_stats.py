@@ -12,7 +12,10 @@ generator's manifest, so a real and a synthetic set are measured the same way:
   object height above the table (table - nearest);
 * labels: rows and jaw groups (same x, y, angle, opening: ``core.jawgroups``) per scene, rows
   per group, opening / side, jaw / side, the jaw *step* of a group (smallest positive gap
-  between its sorted jaws) / side and every jaw as a multiple of its group's step.
+  between its sorted jaws) / side and every jaw as a multiple of its group's step;
+* light (from RGB.png): the table's brightness (median luma away from the objects), its spread
+  and saturation, and the *shadow ring*: the darkest tenth of a band 3 % of the side wide around
+  the mask, over the table's brightness (1: no visible shadow; a hard cast shadow: ~0.5).
 
 The real samples may inform the generator's *ranges* (issue 13 says to measure them); accuracy
 on them must never choose anything, and this script computes none.
@@ -31,6 +34,8 @@ import numpy.typing as npt
 
 QUANTILES = (5, 25, 50, 75, 95)
 JAW_MULTIPLES = (1, 2, 3, 4, 6)
+RING_FRAC = 0.03  # width of the shadow ring around the mask, as a share of the image side
+LIGHT_KEYS = ("table_luma", "table_luma_spread", "table_saturation", "shadow_ring")
 
 
 def _q(values: npt.ArrayLike) -> list[float] | None:
@@ -39,8 +44,26 @@ def _q(values: npt.ArrayLike) -> list[float] | None:
     return [round(float(x), 4) for x in np.percentile(v, QUANTILES)] if len(v) else None
 
 
-def sample_stats(depth: npt.NDArray[np.float32], mask: npt.NDArray[np.bool_], grasps: npt.NDArray[np.float64]
-                 ) -> dict[str, Any]:
+def light_stats(rgb: npt.NDArray[np.uint8], mask: npt.NDArray[np.bool_]) -> dict[str, float]:
+    """How the scene is lit, from the image and the mask alone (module docstring: light)."""
+    import cv2
+
+    luma = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY).astype(np.float64)
+    m8 = mask.astype(np.uint8)
+    d = max(2, round(RING_FRAC * max(mask.shape)))
+    ring = (cv2.dilate(m8, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * d + 1, 2 * d + 1))) > 0) & ~mask
+    near = cv2.dilate(m8, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (8 * d + 1, 8 * d + 1))) > 0
+    far = ~near if (~near).any() else ~mask  # the table away from objects and their shadows
+    table = float(np.median(luma[far]))
+    sat = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)[..., 1][far]
+    out = {"table_luma": table, "table_luma_spread": float(np.percentile(luma[far], 95) - np.percentile(luma[far], 5)) / max(table, 1.0),
+           "table_saturation": float(np.median(sat)) / 255.0}
+    out["shadow_ring"] = float(np.percentile(luma[ring], 10)) / max(table, 1.0) if ring.any() else np.nan
+    return out
+
+
+def sample_stats(depth: npt.NDArray[np.float32], mask: npt.NDArray[np.bool_], grasps: npt.NDArray[np.float64],
+                 rgb: npt.NDArray[np.uint8] | None = None) -> dict[str, Any]:
     """Per-image figures (sizes relative to the image side, so 240 px and 1024 px compare)."""
     from cmacf_viz.core.jawgroups import jaw_groups
 
@@ -76,6 +99,7 @@ def sample_stats(depth: npt.NDArray[np.float32], mask: npt.NDArray[np.bool_], gr
     out["jaw_step_frac"] = steps
     out["jaw_multiple"] = mult
     out["opening_in_steps"] = [] if not steps else (g[:, 3] / (np.median(steps) * side)).tolist()
+    out.update(light_stats(rgb, mask) if rgb is not None else dict.fromkeys(LIGHT_KEYS, np.nan))
     return out
 
 
@@ -93,7 +117,7 @@ def dataset_stats(root: str | Path, max_samples: int | None = None) -> dict[str,
         s = ds.load(int(i))
         if s.depth is None or "mask" not in s.meta:
             raise SystemExit(f"{ds.records[int(i)].id}: needs perfect_depth.tiff and mask.png")
-        per.append(sample_stats(s.depth, np.asarray(s.meta["mask"], bool), s.grasps))
+        per.append(sample_stats(s.depth, np.asarray(s.meta["mask"], bool), s.grasps, s.rgb))
     cat = {k: np.concatenate([np.atleast_1d(np.asarray(p[k], dtype=np.float64)) for p in per])
            for k in ("opening_frac", "jaw_frac", "jaw_step_frac", "jaw_multiple", "opening_in_steps")}
     rpg = np.concatenate([np.asarray(p["rows_per_group"], int) for p in per])
@@ -101,7 +125,8 @@ def dataset_stats(root: str | Path, max_samples: int | None = None) -> dict[str,
     near = np.abs(mult[:, None] - np.array(JAW_MULTIPLES)[None, :]) <= 0.15 if len(mult) else np.zeros((0, 5), bool)
     res: dict[str, Any] = {"root": str(root), "samples": len(per), "of": n,
                            "side_px": sorted({int(p["side"]) for p in per})}
-    for k in ("area_frac", "sqrt_area_frac", "bbox_frac", "bbox_fill", "table_m", "object_near_m", "object_height_m", "rows", "groups"):
+    for k in ("area_frac", "sqrt_area_frac", "bbox_frac", "bbox_fill", "table_m", "object_near_m", "object_height_m", "rows", "groups",
+              *LIGHT_KEYS):
         res[k] = _q([p[k] for p in per])
     for k, v in cat.items():
         res[k] = _q(v)
@@ -135,7 +160,9 @@ ROWS = [("samples", "samples (of)"), ("side_px", "side px"), ("area_frac", "mask
         ("groups", "jaw groups / scene"), ("rows_per_group_hist", "rows per group (count)"),
         ("opening_frac", "opening / side"), ("opening_hist_frac", "opening / side (share)"), ("jaw_frac", "jaw / side"),
         ("jaw_hist_frac", "jaw / side (share)"), ("jaw_step_frac", "jaw step / side"),
-        ("jaw_multiple_hist", "jaw / step (count)"), ("opening_in_steps", "opening / jaw step")]
+        ("jaw_multiple_hist", "jaw / step (count)"), ("opening_in_steps", "opening / jaw step"),
+        ("table_luma", "table brightness (luma)"), ("table_luma_spread", "table brightness p95-p5 / median"),
+        ("table_saturation", "table saturation"), ("shadow_ring", "shadow ring (darkest tenth / table)")]
 
 
 def markdown(stats: list[dict[str, Any]]) -> str:

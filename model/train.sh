@@ -116,3 +116,15 @@ if [[ "${LEVERS2:-0}" == 1 ]]; then
     --init model/cmacf.safetensors --preset cpu-fast --epochs 22 --batch-size 8 --workers 0 --no-progress --seed 123 \
     --resume --cache >>"$OUT/cmacf-B.log" 2>&1
 fi
+# The lighting lever (2026-12-17 evening; LIGHTING=1): today's recipe under soft, mostly ambient
+# light (`--lighting jacquard`); the same draws, so runs/synthG1000 has synthD1000's scenes, depth
+# and labels byte for byte and only the RGB differs. GG-CNN sees depth only (its run would be D's),
+# so the lever is measured with CMACF-Net: 2 more epochs from its shipped weights, as cmacf-D.
+if [[ "${LIGHTING:-0}" == 1 ]]; then
+  [ -f runs/synthG1000/synth.json ] || "$CLI" synth runs/synthG1000 --scenes 1000 --seed 11 --size 240 --clutter 1-3 \
+    --workers 1 --quiet --lighting jacquard
+  OUT=runs/ablation
+  OMP_NUM_THREADS=1 nice -n 5 "$CLI" train --model cmacf --out "$OUT/cmacf-G" --data runs/synthG1000 --size 112 \
+    --init model/cmacf.safetensors --preset cpu-fast --epochs 22 --batch-size 8 --workers 0 --no-progress --seed 123 \
+    --resume --cache >>"$OUT/cmacf-G.log" 2>&1
+fi

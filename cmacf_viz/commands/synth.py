@@ -28,6 +28,8 @@ def synth(
                                         "12-45 cm objects (matched to the real samples)")] = "default",
     placement: Annotated[str, typer.Option("--placement", help="apart (1 cm gaps), or touching: clutter pushed "
                                            "against / stacked on earlier objects")] = "apart",
+    lighting: Annotated[str, typer.Option("--lighting", help="default (hard shadow, 25-45 % ambient), or jacquard: "
+                                          "soft shadows, 50-75 % ambient (matched to the real samples)")] = "default",
 ) -> None:
     """Render tabletop scenes on the CPU (open3d raycasting) and label parallel-jaw grasps from the
     geometry; writes RGB.png, perfect_depth.tiff, stereo_depth.tiff, mask.png, grasps.txt."""
@@ -37,7 +39,7 @@ def synth(
 
     fams = [f.strip() for f in families.split(",") if f.strip()] if families else None
     try:
-        recipe = Recipe(labels=label_rule, camera=camera, placement=placement)
+        recipe = Recipe(labels=label_rule, camera=camera, placement=placement, lighting=lighting)
         data = generate_dataset(out, scenes, seed, size=size, clutter=clutter, meshes=meshes, workers=workers,
                                 views=views, families=fams, progress=not quiet, recipe=recipe)
     except (MeshFolderError, ValueError) as exc:

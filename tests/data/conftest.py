@@ -2,13 +2,28 @@
 
 from __future__ import annotations
 
+import importlib.util
+import sys
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 import pytest
 from datagen import H, W, depth_fixture, grasps_fixture, organised_grid, rgb_fixture
 
 from cmacf_viz.core.camera import Intrinsics
+
+
+@pytest.fixture(scope="session")
+def real_stats() -> ModuleType:
+    """bench/real_stats.py, imported from its file (bench/ is scripts, not a package)."""
+    path = Path(__file__).resolve().parents[2] / "bench" / "real_stats.py"
+    spec = importlib.util.spec_from_file_location("real_stats", path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["real_stats"] = mod
+    spec.loader.exec_module(mod)
+    return mod
 
 
 @pytest.fixture

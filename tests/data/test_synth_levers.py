@@ -6,6 +6,7 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 import pytest
@@ -198,3 +199,32 @@ def test_cli_levers_are_recorded(tmp_path: Path) -> None:
     assert doc["recipe"] == {"labels": "jacquard", "camera": "jacquard", "placement": "touching"}
     assert doc["command"].endswith("--label-rule jacquard --camera jacquard --placement touching")
     assert len(JacquardDataset(out)) == 1
+
+
+def test_lighting_changes_only_the_light(tmp_path: Path, real_stats: ModuleType) -> None:
+    """--lighting jacquard draws as the default does, so depth, stereo, mask and labels keep their
+    bytes; only RGB.png differs, with softer shadows (the darkest tenth of the ring around the
+    objects closer to the table's brightness)."""
+    plain, soft = tmp_path / "plain", tmp_path / "soft"
+    generate_dataset(plain, scenes=3, seed=11, size=96, clutter="1-3", progress=False)
+    data = generate_dataset(soft, scenes=3, seed=11, size=96, clutter="1-3", progress=False,
+                            recipe=Recipe(lighting="jacquard"))
+    assert data["recipe"] == {"labels": "default", "camera": "default", "placement": "apart", "lighting": "jacquard"}
+    assert data["command"].endswith("--lighting jacquard") and data["camera"]["lighting"]["shadow_strength"] == 0.5
+    rings: dict[str, list[float]] = {"plain": [], "soft": []}
+    for scene in sorted(p.name for p in plain.iterdir() if p.is_dir()):
+        a, b = _files(plain / scene), _files(soft / scene)
+        assert a.keys() == b.keys()
+        for name in a:
+            assert (a[name] == b[name]) != name.endswith("_RGB.png"), name
+    for tag, root in (("plain", plain), ("soft", soft)):
+        ds = JacquardDataset(root)
+        for i in range(len(ds)):
+            s = ds.load(i)
+            rings[tag].append(real_stats.light_stats(s.rgb, np.asarray(s.meta["mask"], bool))["shadow_ring"])
+    assert np.median(rings["soft"]) > np.median(rings["plain"]) + 0.1
+
+
+def test_unknown_lighting_is_refused() -> None:
+    with pytest.raises(ValueError, match="unknown lighting 'studio'"):
+        Recipe(lighting="studio")

@@ -3,8 +3,6 @@ from (docs/data.md, "Synthetic data levers") come out of the real files."""
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 from types import ModuleType
 
@@ -14,19 +12,9 @@ import pytest
 from cmacf_viz.data.synth.recipe import JACQUARD_JAW_STEP_FRAC, JACQUARD_TABLE_DEPTH_M
 
 
-def _load() -> ModuleType:
-    path = Path(__file__).resolve().parents[2] / "bench" / "real_stats.py"
-    spec = importlib.util.spec_from_file_location("real_stats", path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["real_stats"] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def test_sample_stats_of_a_known_image() -> None:
+def test_sample_stats_of_a_known_image(real_stats: ModuleType) -> None:
     """A 20 x 10 px object on a 100 px image at 1.4 m, table 1.5 m; one group of jaws 1, 2, 4 x 5 px."""
-    rs = _load()
+    rs = real_stats
     depth = np.full((100, 100), 1.5, np.float32)
     mask = np.zeros((100, 100), bool)
     mask[40:50, 30:50] = True
@@ -41,9 +29,9 @@ def test_sample_stats_of_a_known_image() -> None:
     assert s["jaw_multiple"] == pytest.approx([1, 2, 4])
 
 
-def test_real_jacquard_statistics(jacquard_samples: Path) -> None:
+def test_real_jacquard_statistics(jacquard_samples: Path, real_stats: ModuleType) -> None:
     """Table at 1.5 m, jaw sizes in steps of ~1.26 % of the side, multiples 1, 2, 3, 4, 6."""
-    rs = _load()
+    rs = real_stats
     st = rs.dataset_stats(jacquard_samples)
     assert st["samples"] == 13 and st["side_px"] == [1024]
     assert st["table_m"][2] == pytest.approx(JACQUARD_TABLE_DEPTH_M, abs=0.01)
@@ -51,3 +39,25 @@ def test_real_jacquard_statistics(jacquard_samples: Path) -> None:
     hist = st["jaw_multiple_hist"]
     assert hist["other"] < 0.02 * sum(hist.values())
     assert all(hist[k] > 0 for k in ("1", "2", "3", "4", "6"))
+
+
+def test_light_stats_of_a_known_image(real_stats: ModuleType) -> None:
+    """A grey table at 200 with a 100-level shadow band beside the object: the ring's darkest
+    tenth is the shadow (0.5 of the table); without the band it is the table (1.0)."""
+    rs = real_stats
+    rgb = np.full((100, 100, 3), 200, np.uint8)
+    mask = np.zeros((100, 100), bool)
+    mask[40:60, 40:60] = True
+    rgb[mask] = (250, 40, 40)
+    plain = rs.light_stats(rgb, mask)
+    assert plain["table_luma"] == pytest.approx(200) and plain["shadow_ring"] == pytest.approx(1.0)
+    assert plain["table_saturation"] == 0 and plain["table_luma_spread"] == 0
+    rgb[40:60, 60:63] = 100  # a cast shadow 3 px wide on the object's right
+    assert rs.light_stats(rgb, mask)["shadow_ring"] == pytest.approx(0.5)
+
+
+def test_real_jacquard_light(jacquard_samples: Path, real_stats: ModuleType) -> None:
+    """The real renders are softly lit: grey table, faint shadows (what --lighting jacquard matches)."""
+    rs = real_stats
+    st = rs.dataset_stats(jacquard_samples)
+    assert st["shadow_ring"][0] > 0.8 and st["table_saturation"][4] < 0.05

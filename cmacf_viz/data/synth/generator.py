@@ -13,7 +13,7 @@ import os
 import time
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -118,7 +118,7 @@ def generate_scene(out: str | Path, cfg: SynthConfig, index: int, gripper: Gripp
         for view in range(cfg.views):
             vrng = np.random.default_rng(np.random.SeedSequence([cfg.seed, index, attempt, view + 1]))
             camera = camera_fn(vrng, cfg.size, objects)
-            rv = render_view(objects, camera, vrng, scene)
+            rv = render_view(objects, camera, vrng, scene, rec.light)
             labels = label_view(rv, objects, scene, vrng, gripper, shared_geometry=rec.labels.startswith("jacquard"),
                                 written_margin=JACQUARD_WRITTEN_MARGIN_M if rec.labels == "jacquard-contact" else None)
             rendered.append((rv, labels))
@@ -155,6 +155,8 @@ def manifest(cfg: SynthConfig, scenes: list[dict[str, object]], gripper: Gripper
     if cfg.recipe.camera == "jacquard":
         camera = {"hfov_deg": round(JACQUARD_HFOV_DEG, 4), "table_depth_m": JACQUARD_TABLE_DEPTH_M, "max_tilt_deg": 0.0,
                   "object_size_range_m": list(JACQUARD_SIZE_RANGE_M)}
+    if cfg.recipe.lighting != "default":
+        camera["lighting"] = asdict(cfg.recipe.light)
     data: dict[str, object] = {
         "generator": "cmacf_viz.data.synth",
         "version": GENERATOR_VERSION,

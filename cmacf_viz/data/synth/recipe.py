@@ -17,6 +17,11 @@ measured what differs (docs/data.md, "Synthetic data levers"); each lever closes
   1.500 m), a 30.6 degree field of view so 1 cm at the object is 1.26 % of the image side (the
   measured jaw step), and objects sized 12-45 cm so they cover the measured share of the image
   (sqrt(mask area) ~ 18 % of the side): large objects grasped at thin parts, as in Jacquard.
+* ``lighting="jacquard"``: soft, mostly ambient light. Jacquard's renders have faint shadows
+  (the darkest tenth of a 3 %-of-side ring around the object is at 0.84-0.90 of the table's
+  brightness; ours at 0.40-0.89, hard shadows from one light). The lever raises the ambient
+  share, weakens and widens the cast shadow (a larger light) and keeps the light higher; the
+  draws are the same as the default's, so the scenes, depth and labels are the same.
 * ``placement="touching"``: clutter objects are pushed against an earlier one (footprints 0-3 mm
   apart, so their depth blobs merge) and some rest on top of an earlier one (occlusion from
   above), instead of 1 cm apart on free table.
@@ -31,11 +36,12 @@ import numpy as np
 
 from cmacf_viz.core.camera import Intrinsics
 from cmacf_viz.data.synth.objects import SceneObject
-from cmacf_viz.data.synth.render import Camera
+from cmacf_viz.data.synth.render import DEFAULT_LIGHTING, Camera, Lighting
 
 LABEL_RULES = ("default", "jacquard", "jacquard-contact")
 CAMERAS = ("default", "jacquard")
 PLACEMENTS = ("apart", "touching")
+LIGHTINGS = ("default", "jacquard")
 
 #: measured on the real samples (bench/real_stats.py): table depth, jaw step / side at ~1.45 m
 JACQUARD_TABLE_DEPTH_M = 1.5
@@ -50,6 +56,8 @@ JACQUARD_CLEARANCE_M = (0.009, 0.012)
 #: ``jacquard-contact``: the written opening is the contact width plus this much per side
 JACQUARD_WRITTEN_MARGIN_M = 0.002
 #: share of touching clutter objects that rest on top of an earlier object instead of beside it
+#: soft light, matched to the real samples' faint shadows (bench/real_stats.py, "shadow ring")
+JACQUARD_LIGHTING = Lighting(elevation_deg=(60.0, 90.0), ambient=(0.5, 0.75), shadow_strength=0.5, shadow_softness=3.0)
 STACK_PROBABILITY = 0.3
 TOUCH_GAP_M = (0.0, 0.003)
 
@@ -61,10 +69,11 @@ class Recipe:
     labels: str = "default"
     camera: str = "default"
     placement: str = "apart"
+    lighting: str = "default"
 
     def __post_init__(self) -> None:
         for value, allowed, what in ((self.labels, LABEL_RULES, "label rule"), (self.camera, CAMERAS, "camera"),
-                                     (self.placement, PLACEMENTS, "placement")):
+                                     (self.placement, PLACEMENTS, "placement"), (self.lighting, LIGHTINGS, "lighting")):
             if value not in allowed:
                 raise ValueError(f"unknown {what} {value!r}; choose from {', '.join(allowed)}")
 
@@ -72,8 +81,17 @@ class Recipe:
     def is_default(self) -> bool:
         return self == Recipe()
 
+    @property
+    def light(self) -> Lighting:
+        """The light ranges this recipe renders with."""
+        return JACQUARD_LIGHTING if self.lighting == "jacquard" else DEFAULT_LIGHTING
+
     def to_dict(self) -> dict[str, str]:
-        return asdict(self)
+        """The levers, for synth.json; ``lighting`` only when on, so older recipe sets keep their bytes."""
+        data = asdict(self)
+        if self.lighting == "default":
+            del data["lighting"]
+        return data
 
     def cli(self) -> str:
         """The options that reproduce this recipe (empty for the default)."""
@@ -84,6 +102,8 @@ class Recipe:
             parts.append(f"--camera {self.camera}")
         if self.placement != "apart":
             parts.append(f"--placement {self.placement}")
+        if self.lighting != "default":
+            parts.append(f"--lighting {self.lighting}")
         return " ".join(parts)
 
 
@@ -103,5 +123,5 @@ def make_jacquard_camera(rng: np.random.Generator, size: int, objects: Sequence[
                   position)
 
 
-__all__ = ["CAMERAS", "JACQUARD_CLEARANCE_M", "JACQUARD_HFOV_DEG", "JACQUARD_SIZE_RANGE_M", "JACQUARD_TABLE_DEPTH_M",
-           "JACQUARD_WRITTEN_MARGIN_M", "LABEL_RULES", "PLACEMENTS", "Recipe", "make_jacquard_camera"]
+__all__ = ["CAMERAS", "JACQUARD_CLEARANCE_M", "JACQUARD_HFOV_DEG", "JACQUARD_LIGHTING", "JACQUARD_SIZE_RANGE_M", "JACQUARD_TABLE_DEPTH_M",
+           "JACQUARD_WRITTEN_MARGIN_M", "LABEL_RULES", "LIGHTINGS", "PLACEMENTS", "Recipe", "make_jacquard_camera"]

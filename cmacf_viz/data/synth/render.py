@@ -28,6 +28,23 @@ MAX_TILT_DEG = 10.0
 TABLE_HALF_SIZE_M = 3.0  # the table fills every pixel, as the plane does in Jacquard
 STEREO_BASELINE_RANGE_M = (0.05, 0.075)
 DEPTH_QUANTUM_M = 2.0**-14  # perfect depth is stored in steps of 0.06 mm, like a z-buffer
+
+
+@dataclass(frozen=True, slots=True)
+class Lighting:
+    """The ranges of the look's light: one directional light with a cast shadow plus ambient.
+
+    Each range is drawn once per view (uniform), in the same order whatever the ranges, so two
+    sets that differ only in lighting have the same scenes, depth and labels.
+    """
+
+    elevation_deg: tuple[float, float] = (40.0, 80.0)
+    ambient: tuple[float, float] = (0.25, 0.45)  # share of the light that is ambient
+    shadow_strength: float = 0.85  # share of the direct light a cast shadow takes away
+    shadow_softness: float = 1.0  # penumbra width, relative to the default (a larger light is softer)
+
+
+DEFAULT_LIGHTING = Lighting()
 SENSOR_NOISE = 0.6  # std of the luminance noise added to RGB, in 8-bit levels
 STEREO_FINE_NOISE = 0.15  # per-pixel part of the disparity noise (the rest is correlated over ~8 px)
 
@@ -292,7 +309,8 @@ def aux_stride(width: int) -> int:
 
 
 def shade(scene: RayScene, objects: Sequence[SceneObject], hits: dict[str, npt.NDArray], points: F32,
-          shape: tuple[int, int], rng: np.random.Generator) -> tuple[npt.NDArray[np.uint8], F32, dict[str, object]]:
+          shape: tuple[int, int], rng: np.random.Generator, lighting: Lighting = DEFAULT_LIGHTING
+          ) -> tuple[npt.NDArray[np.uint8], F32, dict[str, object]]:
     """Lambertian RGB with a cast shadow from one directional light plus ambient light.
 
     Returns the image, the shading normals and a description of the look.
@@ -320,7 +338,7 @@ def shade(scene: RayScene, objects: Sequence[SceneObject], hits: dict[str, npt.N
         styles.append(style)
         obj.appearance["style"] = style
     normals = scene.smooth_normals(hits, ids > 0)
-    elev, azim = np.deg2rad(rng.uniform(40, 80)), rng.uniform(0, 2 * np.pi)
+    elev, azim = np.deg2rad(rng.uniform(*lighting.elevation_deg)), rng.uniform(0, 2 * np.pi)
     light = np.array([np.cos(elev) * np.cos(azim), np.cos(elev) * np.sin(azim), np.sin(elev)], np.float32)
     lam = np.full(len(ids), light[2], np.float32)
     obj_px = ~table
@@ -332,10 +350,10 @@ def shade(scene: RayScene, objects: Sequence[SceneObject], hits: dict[str, npt.N
     shadow = scene.occluded(rays, tnear=1e-4).astype(np.float32)
     shadow[lam[grid] <= 0] = 0.0
     shadow_img = _upsample(shadow.reshape(gh, gw), h, w, sub, nearest=False)
-    shadow_img = cv2.GaussianBlur(shadow_img, (0, 0), max(0.6, 1.2 * w / 512))
-    ambient = np.float32(rng.uniform(0.25, 0.45))
+    shadow_img = cv2.GaussianBlur(shadow_img, (0, 0), max(0.6, 1.2 * w / 512) * lighting.shadow_softness)
+    ambient = np.float32(rng.uniform(*lighting.ambient))
     tint = np.array([1.0, rng.uniform(0.95, 1.02), rng.uniform(0.88, 1.05)], np.float32)
-    direct = lam.reshape(h, w) * (1 - 0.85 * shadow_img) * np.float32(1.15 * (1 - ambient))
+    direct = lam.reshape(h, w) * (1 - lighting.shadow_strength * shadow_img) * np.float32(1.15 * (1 - ambient))
     yy = ((np.arange(h, dtype=np.float32) - h / 2) ** 2)[:, None]
     xx = ((np.arange(w, dtype=np.float32) - w / 2) ** 2)[None, :]
     vignette = 1 - np.float32(rng.uniform(0.05, 0.2)) * (yy + xx) / np.float32(0.5 * (w * w + h * h))
@@ -344,7 +362,8 @@ def shade(scene: RayScene, objects: Sequence[SceneObject], hits: dict[str, npt.N
     img = cv2.GaussianBlur(img, (0, 0), 0.5)  # the single ray per pixel leaves jagged edges
     img += rng.standard_normal((h, w, 1), dtype=np.float32) * np.float32(SENSOR_NOISE)
     rgb = np.clip(img + 0.5, 0, 255).astype(np.uint8)
-    return rgb, normals, {"table_style": table_style, "object_styles": styles, "light_elevation_deg": float(np.rad2deg(elev))}
+    return rgb, normals, {"table_style": table_style, "object_styles": styles, "light_elevation_deg": float(np.rad2deg(elev)),
+                        "ambient": float(ambient)}
 
 
 def stereo_depth(scene: RayScene, camera: Camera, depth: F32, points: F32, normals: F32,
@@ -396,8 +415,9 @@ def stereo_depth(scene: RayScene, camera: Camera, depth: F32, points: F32, norma
     return out, info
 
 
-def render_view(objects: Sequence[SceneObject], camera: Camera, rng: np.random.Generator, scene: RayScene | None = None) -> RenderedView:
-    """Render one view of ``objects`` seen by ``camera``."""
+def render_view(objects: Sequence[SceneObject], camera: Camera, rng: np.random.Generator, scene: RayScene | None = None,
+                lighting: Lighting = DEFAULT_LIGHTING) -> RenderedView:
+    """Render one view of ``objects`` seen by ``camera`` under ``lighting``."""
     scene = scene or RayScene(objects)
     k = camera.intrinsics
     rays = camera.pixel_rays().reshape(-1, 6)
@@ -409,7 +429,7 @@ def render_view(objects: Sequence[SceneObject], camera: Camera, rng: np.random.G
     # the stored depth is rounded to DEPTH_QUANTUM_M (Jacquard's perfect depth is quantised
     # too); labels use the exact hit points
     depth = (np.round(t / DEPTH_QUANTUM_M) * DEPTH_QUANTUM_M).astype(np.float32).reshape(k.height, k.width)
-    rgb, normals, shade_info = shade(scene, objects, hits, points, (k.height, k.width), rng)
+    rgb, normals, shade_info = shade(scene, objects, hits, points, (k.height, k.width), rng, lighting)
     stereo, stereo_info = stereo_depth(scene, camera, depth, points, normals, rng)
     ids = hits["id"].reshape(k.height, k.width).astype(np.int32)
     meta = {"camera": camera.to_dict(), **shade_info, "stereo": stereo_info}
