@@ -56,6 +56,17 @@ if [[ "${CONTINUE2:-0}" == 1 ]]; then
   run 1 10 tf-grasp 224 20 --init model/tf-grasp.safetensors --config embed_dim=32 &
   wait
 fi
+# Session 7 (2026-12-17 evening; CONTINUE3=1): SE-ResUNet resumed from its 6-epoch state and,
+# once the lighting runs below were done, TF-Grasp from its 3-epoch state, both towards 20 on one
+# core each; cut at the session's deadline after an epoch ended and finalised with
+# `--epochs <completed>` (runs/train2/finalise7.sh).
+if [[ "${CONTINUE3:-0}" == 1 ]]; then
+  OUT=${OUT2:-runs/train2}
+  common+=(--cache)
+  run 1 10 se-resunet 112 20 --init model/se-resunet.safetensors --config base_width=16 &
+  run 1 10 tf-grasp 224 20 --init model/tf-grasp.safetensors --config embed_dim=32 &
+  wait
+fi
 # Lever ablation (2026-12-17; ABLATION=1, issue 13): 1000-scene sets, generator seed 11, one
 # lever each, GG-CNN from scratch, 6 epochs, cached decoded samples; scored by
 # bench/lever_ablation.py (see docs/data.md).
@@ -127,4 +138,14 @@ if [[ "${LIGHTING:-0}" == 1 ]]; then
   OMP_NUM_THREADS=1 nice -n 5 "$CLI" train --model cmacf --out "$OUT/cmacf-G" --data runs/synthG1000 --size 112 \
     --init model/cmacf.safetensors --preset cpu-fast --epochs 22 --batch-size 8 --workers 0 --no-progress --seed 123 \
     --resume --cache >>"$OUT/cmacf-G.log" 2>&1
+  # lighting lowered none of the shared synthetic figures (docs/data.md), so by the rule it joins the
+  # chosen combination: B's scenes (camera, labels, meshes) under the soft light, CMACF-Net as cmacf-B
+  MESH=$(.venv/bin/python -c "import pybullet_data, os; print(os.path.join(pybullet_data.getDataPath(), 'random_urdfs'))")
+  FAMS=box,cylinder,sphere,capsule,torus,cone,polygon,letter,mug,tool,user,user,user,user,user,user,user,user,user,user
+  [ -f runs/synthBG1000/synth.json ] || "$CLI" synth runs/synthBG1000 --scenes 1000 --seed 11 --size 240 \
+    --clutter 1-3 --workers 1 --quiet --meshes "$MESH" --families "$FAMS" --label-rule jacquard --camera jacquard \
+    --lighting jacquard
+  OMP_NUM_THREADS=1 nice -n 5 "$CLI" train --model cmacf --out "$OUT/cmacf-BG" --data runs/synthBG1000 --size 112 \
+    --init model/cmacf.safetensors --preset cpu-fast --epochs 22 --batch-size 8 --workers 0 --no-progress --seed 123 \
+    --resume --cache >>"$OUT/cmacf-BG.log" 2>&1
 fi
