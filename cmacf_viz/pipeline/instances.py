@@ -13,6 +13,7 @@ Every command that loads models (serve, record, predict, eval) goes through
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import partial
 from pathlib import Path
 
 from cmacf_viz.core.modelspec import ModelSpec, assign_labels, parse_model_specs
@@ -68,15 +69,15 @@ def load_instance(spec: ModelSpec | str, *, device: str = "cpu", precision: str 
     if isinstance(spec, str) or spec.label is None:
         spec = assign_labels([spec])[0]
     network, stem = resolve_name(spec.name)
-    kw = dict(device=device, precision=precision, threads=threads, trust_pickle=trust_pickle,
-              label=spec.label)
+    load = partial(Predictor.load, device=device, precision=precision, threads=threads, trust_pickle=trust_pickle,
+                   label=spec.label)
     if spec.checkpoint is not None:
-        return Predictor.load(network, spec.checkpoint, **kw)
+        return load(network, spec.checkpoint)
     if stem is not None:
-        return Predictor.load(network, stem, **kw)
+        return load(network, stem)
     if untrained == "always" or (untrained == "fallback" and shipped_checkpoint(network) is None):
-        return Predictor.load(network, None, init="random", **kw)
-    return Predictor.load(network, None, **kw)
+        return load(network, None, init="random")
+    return load(network, None)
 
 
 def load_instances(specs: Sequence[ModelSpec | str], **kwargs: object) -> list[Predictor]:

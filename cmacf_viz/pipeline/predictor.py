@@ -10,6 +10,7 @@ import contextlib
 import dataclasses
 import time
 from collections.abc import Iterator, Sequence
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -144,8 +145,8 @@ class Predictor:
             raise PredictorError(f"unknown model {name!r}; registered: {', '.join(list_models())}")
         if init not in (None, "random"):
             raise ValueError(f"unknown init {init!r}; only 'random' is supported")
-        kw = dict(device=device, precision=precision, decode=decode, preprocess=preprocess,
-                  threads=threads, label=label)
+        make = partial(cls, device=device, precision=precision, decode=decode, preprocess=preprocess,
+                       threads=threads, label=label)
         stem: Path | None = None
         if checkpoint is not None:
             try:
@@ -154,7 +155,7 @@ class Predictor:
                 raise PredictorError(str(e)) from e
             official = opened.upstream or card_is_official(opened.card)
             kind = "official" if official else ("shipped" if _in_model_dir(opened.path) else "file")
-            return cls(opened.model, opened.card, checkpoint=opened.path, kind=kind, **kw)
+            return make(opened.model, opened.card, checkpoint=opened.path, kind=kind)
         if init is None:
             stem = shipped_checkpoint(name)
             if stem is None:
@@ -164,15 +165,14 @@ class Predictor:
         if stem is None:
             model = create_model(name)
             card = cards.random_init_card(name, model)
-            return cls(model, card, kind="untrained", **kw)
+            return make(model, card, kind="untrained")
         try:
             model, card = load_checkpoint(stem)
         except ValueError as e:  # CheckpointError names the file
             raise PredictorError(str(e)) from e
         if cards.card_name(card) != name:
             raise PredictorError(f"{stem}: checkpoint holds model {cards.card_name(card)!r}, not {name!r}")
-        return cls(model, card, checkpoint=_weights(stem),
-                   kind="official" if card_is_official(card) else "shipped", **kw)
+        return make(model, card, checkpoint=_weights(stem), kind="official" if card_is_official(card) else "shipped")
 
     # -- running ----------------------------------------------------------------------------
     def forward(self, x: npt.NDArray[np.float32] | torch.Tensor) -> npt.NDArray[np.float32]:
