@@ -91,7 +91,7 @@ def lint_grasps(grasps: npt.ArrayLike, image_size: tuple[int, int] | None = None
     corners as written (Cornell), used for the rectangle check."""
     g = np.asarray(grasps, dtype=np.float64).reshape(-1, 5)
     out: list[Problem] = []
-    finite = np.isfinite(g).all(axis=1)
+    finite = np.asarray(np.isfinite(g).all(axis=1), dtype=np.bool_)
     if corners is not None:
         finite &= np.array([c is None or bool(np.isfinite(c).all()) for c in corners], dtype=bool)
     max_size = MAX_SIZE_UNKNOWN if image_size is None else MAX_SIZE_FRACTION * max(image_size)
@@ -101,9 +101,9 @@ def lint_grasps(grasps: npt.ArrayLike, image_size: tuple[int, int] | None = None
     rows = np.flatnonzero(finite)
     if rows.size:
         quads[rows] = grasps_to_corners(g[rows])
-    written = [i for i in rows if corners is not None and corners[i] is not None]
-    for i in written:
-        quads[i] = np.asarray(corners[i], dtype=np.float64)  # type: ignore[index]
+    written = [int(r) for r in rows if corners is not None and corners[r] is not None]
+    for r in written:
+        quads[r] = np.asarray(corners[r], dtype=np.float64)  # type: ignore[index]
     areas = _polygon_areas(quads)
     for i in range(len(g)):
         if not finite[i]:

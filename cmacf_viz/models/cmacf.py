@@ -8,6 +8,7 @@ the spec's; the paper's Table 5 ablations are options too and registered as name
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Literal
 
 import torch
@@ -271,7 +272,8 @@ class CMACFNet(GraspNet):
             pad_input=pad_input,
         )
         self._stride = 4 * mvit_patch if use_lgcr else 4
-        q = dict(
+        qmgam = partial(
+            QMGAM,
             branch_a=qmgam_branch_a,
             fusion=qmgam_fusion,
             residual=qmgam_residual,
@@ -279,9 +281,9 @@ class CMACFNet(GraspNet):
             scsa_window=scsa_window,
             plain=not use_qmgam,
         )
-        self.qmgam1 = QMGAM(input_channels, c1, 1, **q)
-        self.qmgam2 = QMGAM(c1, c2, 2, **q)
-        self.qmgam3 = QMGAM(c2, c3, 2, **q)
+        self.qmgam1 = qmgam(input_channels, c1, 1)
+        self.qmgam2 = qmgam(c1, c2, 2)
+        self.qmgam3 = qmgam(c2, c3, 2)
         lgcr = (
             LGCR(c3, mvit_dim, mvit_depth, mvit_heads, mvit_mlp_ratio, mvit_patch, lgcr_residual)
             if use_lgcr
@@ -328,7 +330,7 @@ class CMACFNet(GraspNet):
         """The four 1×1 heads as one 32→4 GEMM over the pixels (one read of ``y``, not four)."""
         heads = (self.pos_output, self.cos_output, self.sin_output, self.width_output)
         w = torch.cat([h.weight.flatten(1) for h in heads], 0)
-        b = torch.cat([h.bias for h in heads], 0)
+        b = torch.cat([h.bias for h in heads if h.bias is not None], 0)  # all four have one (F.linear checks)
         out = F.linear(y.permute(0, 2, 3, 1), w, b).permute(0, 3, 1, 2)
         return GraspMaps(*(m.contiguous() for m in out.split(1, dim=1)))
 
