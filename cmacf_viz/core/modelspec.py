@@ -65,19 +65,19 @@ def validate_label(label: str, spec_text: str = "") -> str:
 def parse_model_spec(text: str) -> ModelSpec:
     """Parse ``NAME``, ``NAME=CHECKPOINT``, ``NAME@LABEL`` or ``NAME=CHECKPOINT@LABEL``."""
     raw = text
-    body, at, label = text.rpartition("@")
+    body, at, label_text = text.rpartition("@")
+    label: str | None = label_text if at else None
     if not at:
-        body, label = text, None
-    name, eq, checkpoint = body.partition("=")
+        body = text
+    name, eq, checkpoint_text = body.partition("=")
+    checkpoint: str | None = None
     name = name.strip()
     if not name:
         raise ModelSpecError(f"--model {raw!r}: expected NAME[=CHECKPOINT][@LABEL]")
     if eq:
-        checkpoint = checkpoint.strip()
+        checkpoint = checkpoint_text.strip()
         if not checkpoint:
             raise ModelSpecError(f"--model {raw!r}: nothing after '='; write NAME=CHECKPOINT or just NAME")
-    else:
-        checkpoint = None
     if label is not None:
         label = validate_label(label, raw)
     return ModelSpec(name=name, checkpoint=checkpoint, label=label, explicit_label=label is not None)

@@ -290,7 +290,7 @@ class Changes:
 
 def changes_against(base: SampleState, state: SampleState) -> Changes:
     """Entry-level changes turning the base file's rows into ``state``'s rows."""
-    base_by_origin = {r.origin: r for r in base.rows}
+    base_by_origin = {r.origin: r for r in base.rows if r.origin is not None}  # a file's rows all have one
     kept: dict[int, Row] = {}
     append = []
     for r in state.rows:

@@ -150,9 +150,9 @@ TYPED = "typed:"  # Row.source of a line fixed by typing it: the text follows
 def typed_texts(fmt: str, state: SampleState, replaced: Iterable[int]) -> dict[int, str]:
     """Entries of the base file that a fix replaced with typed text and that still hold the
     grasp that text gives (a later drag of the row makes it an ordinary re-written entry)."""
-    out = {}
+    out: dict[int, str] = {}
     for r in state.rows:
-        if r.origin in replaced and r.source.startswith(TYPED):
+        if r.origin is not None and r.origin in replaced and r.source.startswith(TYPED):
             text = r.source[len(TYPED):]
             try:
                 g = parse_entry_text(fmt, text)

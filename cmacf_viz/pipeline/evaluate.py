@@ -176,7 +176,8 @@ def evaluate(predictor: Any, dataset: Any, indices: Sequence[int] | None = None,
     idx = list(range(len(dataset))) if indices is None else [int(i) for i in indices]
     top_k = max(top_n, 5)
     preds: list[Prediction] = []
-    gts, oids = [], []
+    gts: list[npt.NDArray[np.float64]] = []
+    oids: list[str | None] = []
     t_load = t_fwd = t_other = 0.0
     bar = None
     if progress:

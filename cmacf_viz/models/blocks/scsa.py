@@ -63,7 +63,7 @@ class SCSA(nn.Module):
             F.pad(c.weight, ((kmax - k) // 2, (kmax - k) // 2))
             for c, k in zip(convs, self.kernel_sizes, strict=True)
         ]
-        return torch.cat(weights, 0), torch.cat([c.bias for c in convs], 0), kmax
+        return torch.cat(weights, 0), torch.cat([c.bias for c in convs if c.bias is not None], 0), kmax
 
     def forward(self, x: torch.Tensor, residual: torch.Tensor | None = None) -> torch.Tensor:
         """SCSA(x), or SCSA(x) + ``residual`` fused into the last multiply (one pass less)."""
