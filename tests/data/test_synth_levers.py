@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 from types import ModuleType
 
+import cv2
 import numpy as np
 import pytest
 from shapely.geometry import MultiPoint
@@ -201,13 +202,13 @@ def test_cli_levers_are_recorded(tmp_path: Path) -> None:
     assert len(JacquardDataset(out)) == 1
 
 
-def test_lighting_changes_only_the_light(tmp_path: Path, real_stats: ModuleType) -> None:
+def test_lighting_changes_only_the_light(tmp_path: Path, real_stats: ModuleType, shots_dir: Path) -> None:
     """--lighting jacquard draws as the default does, so depth, stereo, mask and labels keep their
     bytes; only RGB.png differs, with softer shadows (the darkest tenth of the ring around the
-    objects closer to the table's brightness)."""
+    objects closer to the table's brightness). Saves the two looks side by side for docs/data.md."""
     plain, soft = tmp_path / "plain", tmp_path / "soft"
-    generate_dataset(plain, scenes=3, seed=11, size=96, clutter="1-3", progress=False)
-    data = generate_dataset(soft, scenes=3, seed=11, size=96, clutter="1-3", progress=False,
+    generate_dataset(plain, scenes=4, seed=11, size=160, clutter="1-3", progress=False)
+    data = generate_dataset(soft, scenes=4, seed=11, size=160, clutter="1-3", progress=False,
                             recipe=Recipe(lighting="jacquard"))
     assert data["recipe"] == {"labels": "default", "camera": "default", "placement": "apart", "lighting": "jacquard"}
     assert data["command"].endswith("--lighting jacquard") and data["camera"]["lighting"]["shadow_strength"] == 0.5
@@ -217,12 +218,19 @@ def test_lighting_changes_only_the_light(tmp_path: Path, real_stats: ModuleType)
         assert a.keys() == b.keys()
         for name in a:
             assert (a[name] == b[name]) != name.endswith("_RGB.png"), name
+    rows = []
     for tag, root in (("plain", plain), ("soft", soft)):
         ds = JacquardDataset(root)
+        tiles = []
         for i in range(len(ds)):
             s = ds.load(i)
+            assert s.rgb is not None
             rings[tag].append(real_stats.light_stats(s.rgb, np.asarray(s.meta["mask"], bool))["shadow_ring"])
+            tiles.append(np.pad(s.rgb, ((2, 2), (2, 2), (0, 0)), constant_values=255))
+        rows.append(np.hstack(tiles))
     assert np.median(rings["soft"]) > np.median(rings["plain"]) + 0.1
+    # top: today's light; bottom: --lighting jacquard (same scenes, depth and labels)
+    cv2.imwrite(str(shots_dir / "synth-lighting.png"), cv2.cvtColor(np.vstack(rows), cv2.COLOR_RGB2BGR))
 
 
 def test_unknown_lighting_is_refused() -> None:
