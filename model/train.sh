@@ -67,6 +67,9 @@ if [[ "${CONTINUE3:-0}" == 1 ]]; then
   run 1 10 tf-grasp 224 20 --init model/tf-grasp.safetensors --config embed_dim=32 &
   wait
 fi
+# The mesh lever's objects (LEVERS2 and LIGHTING): pybullet's random objects as half of the draws
+pybullet_meshes() { .venv/bin/python -c "import pybullet_data, os; print(os.path.join(pybullet_data.getDataPath(), 'random_urdfs'))"; }
+FAMS=box,cylinder,sphere,capsule,torus,cone,polygon,letter,mug,tool,user,user,user,user,user,user,user,user,user,user
 # Lever ablation (2026-12-17; ABLATION=1, issue 13): 1000-scene sets, generator seed 11, one
 # lever each, GG-CNN from scratch, 6 epochs, cached decoded samples; scored by
 # bench/lever_ablation.py (see docs/data.md).
@@ -103,8 +106,7 @@ fi
 # only here; half of the draws), stereo depth for half the training examples, and every lever at
 # once; the 228-px run above resumed to its 6 epochs. Same seed, size, budget and network.
 if [[ "${LEVERS2:-0}" == 1 ]]; then
-  MESH=$(.venv/bin/python -c "import pybullet_data, os; print(os.path.join(pybullet_data.getDataPath(), 'random_urdfs'))")
-  FAMS=box,cylinder,sphere,capsule,torus,cone,polygon,letter,mug,tool,user,user,user,user,user,user,user,user,user,user
+  MESH=$(pybullet_meshes)
   synth() { local out=$1; shift; [ -f "$out/synth.json" ] || "$CLI" synth "$out" --scenes 1000 --seed 11 \
     --size 240 --clutter 1-3 --workers 1 --quiet "$@"; }
   synth runs/synthM1000 --meshes "$MESH" --families "$FAMS"
@@ -140,8 +142,7 @@ if [[ "${LIGHTING:-0}" == 1 ]]; then
     --resume --cache >>"$OUT/cmacf-G.log" 2>&1
   # lighting lowered none of the shared synthetic figures (docs/data.md), so by the rule it joins the
   # chosen combination: B's scenes (camera, labels, meshes) under the soft light, CMACF-Net as cmacf-B
-  MESH=$(.venv/bin/python -c "import pybullet_data, os; print(os.path.join(pybullet_data.getDataPath(), 'random_urdfs'))")
-  FAMS=box,cylinder,sphere,capsule,torus,cone,polygon,letter,mug,tool,user,user,user,user,user,user,user,user,user,user
+  MESH=$(pybullet_meshes)
   [ -f runs/synthBG1000/synth.json ] || "$CLI" synth runs/synthBG1000 --scenes 1000 --seed 11 --size 240 \
     --clutter 1-3 --workers 1 --quiet --meshes "$MESH" --families "$FAMS" --label-rule jacquard --camera jacquard \
     --lighting jacquard

@@ -41,7 +41,6 @@ from cmacf_viz.data.synth.render import DEFAULT_LIGHTING, Camera, Lighting
 LABEL_RULES = ("default", "jacquard", "jacquard-contact")
 CAMERAS = ("default", "jacquard")
 PLACEMENTS = ("apart", "touching")
-LIGHTINGS = ("default", "jacquard")
 
 #: measured on the real samples (bench/real_stats.py): table depth, jaw step / side at ~1.45 m
 JACQUARD_TABLE_DEPTH_M = 1.5
@@ -55,9 +54,11 @@ JACQUARD_SIZE_RANGE_M = (0.12, 0.45)
 JACQUARD_CLEARANCE_M = (0.009, 0.012)
 #: ``jacquard-contact``: the written opening is the contact width plus this much per side
 JACQUARD_WRITTEN_MARGIN_M = 0.002
-#: share of touching clutter objects that rest on top of an earlier object instead of beside it
 #: soft light, matched to the real samples' faint shadows (bench/real_stats.py, "shadow ring")
 JACQUARD_LIGHTING = Lighting(elevation_deg=(60.0, 90.0), ambient=(0.5, 0.75), shadow_strength=0.5, shadow_softness=3.0)
+#: the ``lighting`` lever's values and the light ranges each renders with
+LIGHTINGS = {"default": DEFAULT_LIGHTING, "jacquard": JACQUARD_LIGHTING}
+#: share of touching clutter objects that rest on top of an earlier object instead of beside it
 STACK_PROBABILITY = 0.3
 TOUCH_GAP_M = (0.0, 0.003)
 
@@ -84,7 +85,7 @@ class Recipe:
     @property
     def light(self) -> Lighting:
         """The light ranges this recipe renders with."""
-        return JACQUARD_LIGHTING if self.lighting == "jacquard" else DEFAULT_LIGHTING
+        return LIGHTINGS[self.lighting]
 
     def to_dict(self) -> dict[str, str]:
         """The levers, for synth.json; ``lighting`` only when on, so older recipe sets keep their bytes."""

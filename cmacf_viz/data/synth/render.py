@@ -362,8 +362,7 @@ def shade(scene: RayScene, objects: Sequence[SceneObject], hits: dict[str, npt.N
     img = cv2.GaussianBlur(img, (0, 0), 0.5)  # the single ray per pixel leaves jagged edges
     img += rng.standard_normal((h, w, 1), dtype=np.float32) * np.float32(SENSOR_NOISE)
     rgb = np.clip(img + 0.5, 0, 255).astype(np.uint8)
-    return rgb, normals, {"table_style": table_style, "object_styles": styles, "light_elevation_deg": float(np.rad2deg(elev)),
-                        "ambient": float(ambient)}
+    return rgb, normals, {"table_style": table_style, "object_styles": styles, "light_elevation_deg": float(np.rad2deg(elev))}
 
 
 def stereo_depth(scene: RayScene, camera: Camera, depth: F32, points: F32, normals: F32,
